@@ -12,7 +12,9 @@ in the same run:
 - ``cv2.projectPoints`` with its jacobian output (2N x 15: rvec, tvec, f, c, 5 distortion),
   called once per camera on that camera's points (OpenCV has no batched multi-camera form);
 - ``reference: store-only``: a loop that only writes the 160 B of outputs per observation (no
-  reads, no arithmetic): no implementation that returns these arrays can be faster;
+  reads, no arithmetic), with plain stores (each line is read before it is written) and with the
+  kernel's own non-temporal vector stores (``conventions._vector_stores``): a floor for any
+  implementation that returns these arrays with that kind of store;
 - ``memcpy``: a large float64 array copy (``np.copyto``), the machine's memory bandwidth in
   this run, counted as bytes read + written per second.
 
@@ -39,6 +41,7 @@ import numpy as np
 
 from conventions import matrix_model as mm
 from conventions import rotations as rot
+from conventions._vector_stores import store2_stream, store4_stream, store_fence
 from conventions.bench import time_call
 
 #: bytes moved per observation by jacobians_batch (see the module docstring)
@@ -104,6 +107,19 @@ def _store_only(xy, A, B):  # pragma: no cover - jitted
             B[k, i] = 1.0
 
 
+@numba.njit(parallel=True, cache=True)
+def _store_only_streaming(xy, A, B):  # pragma: no cover - jitted
+    """The same 160 B per observation (p = 3 rows) with 2- and 4-wide non-temporal stores."""
+    for k in numba.prange(xy.shape[0]):
+        store2_stream(xy, k, 0, 1.0, 1.0)
+        store4_stream(B, k, 0, 1.0, 1.0, 1.0, 1.0)
+        store2_stream(B, k, 4, 1.0, 1.0)
+        store4_stream(A, k, 0, 1.0, 1.0, 1.0, 1.0)
+        store4_stream(A, k, 4, 1.0, 1.0, 1.0, 1.0)
+        store4_stream(A, k, 8, 1.0, 1.0, 1.0, 1.0)
+    store_fence()
+
+
 def memory_bandwidth(copy_mb: int, repeat: int) -> dict:
     """Read + write bytes per second of ``np.copyto`` on two touched ``copy_mb`` MB arrays."""
     n = copy_mb * 2**20 // 8
@@ -154,11 +170,12 @@ def run(config: dict) -> list[dict]:
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"],
                              "bandwidth_bound_s": bound_s, "fraction_of_bandwidth_bound": bound_s / t["median_s"]})
             flat = (out[0], out[1].reshape(K, -1), out[2].reshape(K, -1))
-            _store_only(*flat)
-            t = time_call(lambda: _store_only(*flat), repeat=cfg.repeat, warmup=1)
-            rows.append({**base, "contender": f"reference: store-only, 160 B/obs [{threads} thread{'s' if threads > 1 else ''}]",
-                         **t, "threads": threads, "obs_per_s": K / t["median_s"], "reference": True,
-                         "speedup_vs_opencv": t_cv["median_s"] / t["median_s"]})
+            for label, store in (("", _store_only), (", streaming stores", _store_only_streaming)):
+                store(*flat)
+                t = time_call(lambda: store(*flat), repeat=cfg.repeat, warmup=1)
+                rows.append({**base, "contender": f"reference: store-only, 160 B/obs{label} [{threads} thread{'s' if threads > 1 else ''}]",
+                             **t, "threads": threads, "obs_per_s": K / t["median_s"], "reference": True,
+                             "speedup_vs_opencv": t_cv["median_s"] / t["median_s"]})
         finally:
             numba.set_num_threads(threads_all)
     rows.append({**base, "contender": "opencv", **t_cv, "call": "cv2.projectPoints with jacobian, one call per camera",
@@ -210,8 +227,9 @@ def write_reports(rows: list[dict], outdir: Path, command: str) -> None:
         f"bandwidth bound of the kernel ({BYTES_PER_OBSERVATION} B per observation): "
         f"{rows[0]['bandwidth_bound_s']:.4f} s.",
         "Targets: >= 10x cv2.projectPoints per observation, >= 25 % of the bandwidth bound. "
-        "The store-only reference rows write the outputs and nothing else: where even they are below 10x, "
-        "the 10x target is out of reach on this machine for any implementation that returns these float64 arrays.",
+        "The store-only reference rows write the outputs and nothing else, with plain and with non-temporal "
+        "(streaming) stores; `jacobians_batch(out=)` on large batches uses the streaming kind, allocated outputs "
+        "the plain kind (fresh pages are zeroed through the cache on first touch).",
         "",
         f"Produced by: `{command}`",
         "",

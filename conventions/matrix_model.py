@@ -175,7 +175,18 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
 #: first (a short loop that keeps many cache misses in flight), then used from L2
 _CHUNK = 4096
 
+#: observations per sub-block: a run of observations of one camera, at most this long, is
+#: evaluated column-wise into small scratch rows (loops LLVM vectorises across observations),
+#: then written out row by row with vector stores
+_SUB = 128
+
 if _numba is not None:
+    from numba import uintp as _uintp
+
+    from ._vector_stores import store2, store2_stream, store4, store4_stream, store_fence
+
+    # bound per compiled variant by _kernel_variant; these module-level values are the serial ones
+    _STREAM, _put2, _put4 = False, store2, store4
 
     def _observation_blocks_kernel(T, p, X, cam_idx, pt_idx, xy, A, B):  # pragma: no cover - jitted
         """Fused eq 9 x eqs 10-13 and eq 14, the arithmetic of :func:`_observation_blocks_numpy`.
@@ -187,6 +198,14 @@ if _numba is not None:
         the first observation whose camera or point index is out of range, -1 if none (checked
         here, in the pass that reads them, rather than by separate reductions before the call).
         Parallel over chunks of ``_CHUNK`` observations (numba threads; ``numba.set_num_threads``).
+
+        Per chunk: (1) gather the object points (a short loop that keeps many cache misses in
+        flight); (2) per run of one camera (at most ``_SUB`` observations), the camera's
+        constants are hoisted and each quantity is computed for the whole run into scratch rows
+        (column-wise loops over unsigned indices with constant row offsets, which LLVM turns
+        into SIMD code); (3) the rows are written out observation by observation with 2- and
+        4-wide vector stores (:mod:`._vector_stores`), non-temporal in the ``_STREAM`` variant.
+        The arithmetic, operation by operation, is that of the scalar form (bit-identical).
         """
         K = cam_idx.shape[0]
         nC = T.shape[0]
@@ -199,7 +218,11 @@ if _numba is not None:
         for ch in _numba.prange(nch):
             s = ch * _CHUNK
             e = min(s + _CHUNK, K)
-            buf = np.empty((_CHUNK, 3))
+            G = np.empty((_CHUNK, 3))
+            # scratch rows: 0-2 X - Xs, 3 x, 4 y, 5 1/lambda, 6-7 xy, 8-13 B; WX/WY rotation columns
+            W = np.empty(14 * _SUB)
+            WX = np.empty(max(p, 1) * _SUB)
+            WY = np.empty(max(p, 1) * _SUB)
             for k in range(s, e):
                 j = pt_idx[k]
                 c = cam_idx[k]
@@ -207,54 +230,125 @@ if _numba is not None:
                     if bad_index[ch] < 0:
                         bad_index[ch] = k
                     j = 0
-                buf[k - s, 0] = X[j, 0]
-                buf[k - s, 1] = X[j, 1]
-                buf[k - s, 2] = X[j, 2]
+                G[k - s, 0] = X[j, 0]
+                G[k - s, 1] = X[j, 1]
+                G[k - s, 2] = X[j, 2]
             if bad_index[ch] >= 0:
                 continue
-            for k in range(s, e):
-                c = cam_idx[k]
-                d1 = buf[k - s, 0] - T[c, o]
-                d2 = buf[k - s, 1] - T[c, o + 1]
-                d3 = buf[k - s, 2] - T[c, o + 2]
-                U = T[c, 0] * d1 + T[c, 1] * d2 + T[c, 2] * d3
-                V = T[c, 3] * d1 + T[c, 4] * d2 + T[c, 5] * d3
-                L = T[c, 6] * d1 + T[c, 7] * d2 + T[c, 8] * d3
-                if not (L < 0.0):
-                    if bad[ch] < 0:
-                        bad[ch] = k
-                    continue
-                inv = 1.0 / L
-                xr = U * inv
-                yr = V * inv
-                xy[k, 0] = xr + T[c, o + 3]
-                xy[k, 1] = yr + T[c, o + 4]
-                # eq 14: (m_ri - xy_r m_3i) / lambda; eq 10: the position columns are -B
-                for i in range(3):
-                    bx = (T[c, i] - xr * T[c, 6 + i]) * inv
-                    by = (T[c, 3 + i] - yr * T[c, 6 + i]) * inv
-                    B[k, i] = bx
-                    B[k, 3 + i] = by
-                    A[k, i] = -bx
-                    A[k, P + i] = -by
+            a = s
+            while a < e:
+                c = cam_idx[a]
+                r = a + 1
+                rmax = min(a + _SUB, e)
+                while r < rmax and cam_idx[r] == c:
+                    r += 1
+                n = _uintp(r - a)
+                g0 = _uintp(a - s)
+                m0, m1, m2 = T[c, 0], T[c, 1], T[c, 2]
+                m3, m4, m5 = T[c, 3], T[c, 4], T[c, 5]
+                m6, m7, m8 = T[c, 6], T[c, 7], T[c, 8]
+                X0, X1, X2 = T[c, o], T[c, o + 1], T[c, o + 2]
+                px, py = T[c, o + 3], T[c, o + 4]
+                nbad = 0
+                for i in range(n):
+                    d1 = G[g0 + i, _uintp(0)] - X0
+                    d2 = G[g0 + i, _uintp(1)] - X1
+                    d3 = G[g0 + i, _uintp(2)] - X2
+                    U = m0 * d1 + m1 * d2 + m2 * d3
+                    V = m3 * d1 + m4 * d2 + m5 * d3
+                    L = m6 * d1 + m7 * d2 + m8 * d3
+                    nbad += 0 if L < 0.0 else 1
+                    inv = 1.0 / L
+                    xr = U * inv
+                    yr = V * inv
+                    W[i] = d1
+                    W[_SUB + i] = d2
+                    W[2 * _SUB + i] = d3
+                    W[3 * _SUB + i] = xr
+                    W[4 * _SUB + i] = yr
+                    W[5 * _SUB + i] = inv
+                    W[6 * _SUB + i] = xr + px
+                    W[7 * _SUB + i] = yr + py
+                    # eq 14: (m_ri - xy_r m_3i) / lambda; eq 10: the position columns are -B
+                    W[8 * _SUB + i] = (m0 - xr * m6) * inv
+                    W[9 * _SUB + i] = (m1 - xr * m7) * inv
+                    W[10 * _SUB + i] = (m2 - xr * m8) * inv
+                    W[11 * _SUB + i] = (m3 - yr * m6) * inv
+                    W[12 * _SUB + i] = (m4 - yr * m7) * inv
+                    W[13 * _SUB + i] = (m5 - yr * m8) * inv
                 # eq 9 x eqs 11-13: D_r = (K dR^T)[r, :, q] . (X - Xs)
                 for q in range(p):
                     b = 9 + 9 * q
-                    D0 = T[c, b] * d1 + T[c, b + 1] * d2 + T[c, b + 2] * d3
-                    D1 = T[c, b + 3] * d1 + T[c, b + 4] * d2 + T[c, b + 5] * d3
-                    D2 = T[c, b + 6] * d1 + T[c, b + 7] * d2 + T[c, b + 8] * d3
-                    A[k, 3 + q] = (D0 - xr * D2) * inv
-                    A[k, P + 3 + q] = (D1 - yr * D2) * inv
+                    n0, n1, n2 = T[c, b], T[c, b + 1], T[c, b + 2]
+                    n3, n4, n5 = T[c, b + 3], T[c, b + 4], T[c, b + 5]
+                    n6, n7, n8 = T[c, b + 6], T[c, b + 7], T[c, b + 8]
+                    rq = _uintp(q) * _SUB
+                    for i in range(n):
+                        d1 = W[i]
+                        d2 = W[_SUB + i]
+                        d3 = W[2 * _SUB + i]
+                        D0 = n0 * d1 + n1 * d2 + n2 * d3
+                        D1 = n3 * d1 + n4 * d2 + n5 * d3
+                        D2 = n6 * d1 + n7 * d2 + n8 * d3
+                        WX[rq + i] = (D0 - W[3 * _SUB + i] * D2) * W[5 * _SUB + i]
+                        WY[rq + i] = (D1 - W[4 * _SUB + i] * D2) * W[5 * _SUB + i]
+                for i in range(n):
+                    k = a + i
+                    b0, b1, b2 = W[8 * _SUB + i], W[9 * _SUB + i], W[10 * _SUB + i]
+                    b3, b4, b5 = W[11 * _SUB + i], W[12 * _SUB + i], W[13 * _SUB + i]
+                    _put2(xy, k, 0, W[6 * _SUB + i], W[7 * _SUB + i])
+                    _put4(B, k, 0, b0, b1, b2, b3)
+                    _put2(B, k, 4, b4, b5)
+                    if p == 3:  # A row: -bx (3), x rotation (3), -by (3), y rotation (3)
+                        _put4(A, k, 0, -b0, -b1, -b2, WX[i])
+                        _put4(A, k, 4, WX[_SUB + i], WX[2 * _SUB + i], -b3, -b4)
+                        _put4(A, k, 8, -b5, WY[i], WY[_SUB + i], WY[2 * _SUB + i])
+                    elif p == 4:
+                        _put4(A, k, 0, -b0, -b1, -b2, WX[i])
+                        _put4(A, k, 4, WX[_SUB + i], WX[2 * _SUB + i], WX[3 * _SUB + i], -b3)
+                        _put4(A, k, 8, -b4, -b5, WY[i], WY[_SUB + i])
+                        _put2(A, k, 12, WY[2 * _SUB + i], WY[3 * _SUB + i])
+                    else:
+                        A[k, 0] = -b0
+                        A[k, 1] = -b1
+                        A[k, 2] = -b2
+                        A[k, P] = -b3
+                        A[k, P + 1] = -b4
+                        A[k, P + 2] = -b5
+                        for q in range(p):
+                            A[k, 3 + q] = WX[q * _SUB + i]
+                            A[k, P + 3 + q] = WY[q * _SUB + i]
+                if nbad > 0 and bad[ch] < 0:
+                    for i in range(n):
+                        if not (m6 * W[i] + m7 * W[_SUB + i] + m8 * W[2 * _SUB + i] < 0.0):
+                            bad[ch] = a + i
+                            break
+                a = r
+            if _STREAM:
+                store_fence()
         return bad, bad_index
 
     _KERNEL_PY = _observation_blocks_kernel
-    # two compiled variants of the same source: threads pay off only for large batches (a
-    # resection's few points must not wake a thread pool); distinct names keep the caches apart
-    _observation_blocks_kernel = _numba.njit(parallel=True, cache=True, boundscheck=False, nogil=True)(_KERNEL_PY)
-    _serial = types.FunctionType(_KERNEL_PY.__code__, _KERNEL_PY.__globals__, "_observation_blocks_serial")
-    _serial.__qualname__ = "_observation_blocks_serial"
-    _serial.__doc__ = _KERNEL_PY.__doc__
-    _observation_blocks_serial = _numba.njit(parallel=False, cache=True, boundscheck=False, nogil=True)(_serial)
+
+    def _kernel_variant(name: str, stream: bool, parallel: bool):
+        """The kernel source compiled with its store functions bound (globals are compile-time
+        constants in numba); distinct names keep the on-disk caches apart."""
+        glb = {**_KERNEL_PY.__globals__, "_STREAM": stream,
+               "_put2": store2_stream if stream else store2, "_put4": store4_stream if stream else store4}
+        fn = types.FunctionType(_KERNEL_PY.__code__, glb, name)
+        fn.__qualname__ = name
+        fn.__doc__ = _KERNEL_PY.__doc__
+        return _numba.njit(parallel=parallel, cache=True, boundscheck=False, nogil=True, error_model="numpy")(fn)
+
+    # three compiled variants: threads pay off only for large batches (a resection's few points
+    # must not wake a thread pool); streaming stores only for large outputs into buffers the
+    # caller passed (reused, already faulted in: a fresh allocation's pages are zeroed through
+    # the cache on first touch, and a small output is read back soon from the cache that
+    # non-temporal stores bypass). error_model="numpy": 1/lambda at lambda = 0 gives inf (that
+    # observation is reported through `bad`) instead of raising.
+    _observation_blocks_kernel = _kernel_variant("_observation_blocks_parallel", False, True)
+    _observation_blocks_streaming = _kernel_variant("_observation_blocks_streaming", True, True)
+    _observation_blocks_serial = _kernel_variant("_observation_blocks_serial", False, False)
 
 #: observations from which jacobians_batch runs the parallel kernel
 PARALLEL_MIN_OBSERVATIONS = 16 * _CHUNK
@@ -326,7 +420,8 @@ def jacobians_batch(
 
     The per-camera quantities (M, dM_dparams) are formed with NumPy; the per-observation part
     runs in one fused numba kernel (:func:`_observation_blocks_kernel`, parallel over chunks from
-    ``PARALLEL_MIN_OBSERVATIONS`` observations on, serial below) with the same arithmetic
+    ``PARALLEL_MIN_OBSERVATIONS`` observations on, serial below; into ``out`` buffers of such
+    batches with non-temporal stores, which skip reading the lines they overwrite) with the same arithmetic
     as the NumPy reference :func:`_observation_blocks_numpy`, in the centred form
     ``K R^T (X - Xs)`` (:func:`_centred_blocks`), which keeps full precision for UTM-sized
     coordinates.
@@ -375,8 +470,9 @@ def jacobians_batch(
         if K >= PARALLEL_MIN_OBSERVATIONS:
             # one parallel launch at a time: numba's workqueue layer (the fallback where neither
             # TBB nor OpenMP is present) aborts on concurrent launches from several Python threads
+            kernel = _observation_blocks_streaming if out is not None else _observation_blocks_kernel
             with _PARALLEL_LOCK:
-                bad, bad_index = _observation_blocks_kernel(*args)
+                bad, bad_index = kernel(*args)
         else:
             bad, bad_index = _observation_blocks_serial(*args)
         if np.any(bad_index >= 0):  # the outputs are incomplete; name the bad indices

@@ -245,24 +245,40 @@ def test_jacobians_contract_shapes_and_type_check():
         mm.jacobians({}, [[0.0, 0.0, 0.0]])
 
 
-def test_parallel_kernel_for_large_batches_matches_the_reference():
-    # from PARALLEL_MIN_OBSERVATIONS on, the chunked parallel variant runs; same arithmetic
+@pytest.mark.parametrize("system", ["omega-phi-kappa", "quaternion", "axis-angle"])
+@pytest.mark.parametrize("order", ["random", "by-camera"])
+@pytest.mark.parametrize("K", [5000, mm.PARALLEL_MIN_OBSERVATIONS + 1234])
+def test_kernel_matches_the_reference_for_every_layout(system, order, K):
+    # serial (K = 5000) and chunked parallel variant (from PARALLEL_MIN_OBSERVATIONS on, streaming
+    # stores); "by-camera": runs of one camera longer than a sub-block and crossing chunk ends
+    # (the kernel's hoisted, column-wise path), "random": runs of length ~1; p = 3 and 4 rows
     rng = np.random.default_rng(10)
-    K = mm.PARALLEL_MIN_OBSERVATIONS + 1234
     pos, X, ci, pi = random_block(rng, C=7, P=5000, K=K)
-    rots = rng.uniform(-0.2, 0.2, (7, 3))
-    xy, A, B = mm.jacobians_batch(100.0, pos, rots, "omega-phi-kappa", X, ci, pi, x0=0.1)
-    s = rot.get("omega-phi-kappa")
-    R = s.matrix(rots)
+    if order == "by-camera":
+        ci = np.sort(ci)
+    s = rot.get(system)
+    R = rot.get("omega-phi-kappa").matrix(rng.uniform(-0.2, 0.2, (7, 3)))
+    rots = s.from_matrix(R)
+    xy, A, B = mm.jacobians_batch(100.0, pos, rots, system, X, ci, pi, x0=0.1)
     f = np.full(7, 100.0)
     M, dM = mm.projection_matrix(f, pos, R), mm.dM_dparams(f, pos, R, s.d_matrix(rots))
     xr, An, Bn = mm._observation_blocks_numpy(M, dM, pos, X, ci, pi)
-    assert row_rel(A, An) < 1e-14 and row_rel(B, Bn) < 1e-14
-    np.testing.assert_allclose(xy, xr + [0.1, 0.0], rtol=0, atol=1e-12)
+    case = f"{system} {order} K={K}"
+    assert row_rel(A, An) < 1e-14 and row_rel(B, Bn) < 1e-14, case
+    np.testing.assert_allclose(xy, xr + [0.1, 0.0], rtol=0, atol=1e-12, err_msg=case)
+
+
+@pytest.mark.parametrize("K", [5000, mm.PARALLEL_MIN_OBSERVATIONS + 1234])
+def test_first_point_behind_the_camera_is_named_in_a_long_run(K):
+    rng = np.random.default_rng(11)
+    pos, X, ci, pi = random_block(rng, C=3, P=5000, K=K)
+    ci = np.sort(ci)
     X_bad = X.copy()
-    X_bad[pi[K - 3], 2] = pos[ci[K - 3], 2] + 10.0  # above its camera: behind it
-    with pytest.raises(BehindCameraError, match="lambda = Zbar >= 0"):
-        mm.jacobians_batch(100.0, pos, rots, "omega-phi-kappa", X_bad, ci, pi)
+    for k in (K - 3, K - 300):  # the earlier one must be named
+        X_bad[pi[k], 2] = pos[ci[k], 2] + 10.0  # above its camera: behind it
+    first = np.flatnonzero(X_bad[pi, 2] > pos[ci, 2])[0]
+    with pytest.raises(BehindCameraError, match=rf"lambda = Zbar >= 0.*index \[{first}"):
+        mm.jacobians_batch(100.0, pos, np.zeros((3, 3)), "omega-phi-kappa", X_bad, ci, pi)
 
 
 def test_numpy_reference_raises_behind_the_camera():

@@ -1,0 +1,91 @@
+"""Vector and streaming (non-temporal) stores for the numba kernels.
+
+The batched Jacobian writes 160 bytes per observation into three row-major outputs (xy, A, B).
+Element by element that is 20 scalar stores per observation, and with outputs larger than the
+caches every store first reads its cache line (write-allocate). Two LLVM features fix both, and
+numba exposes neither, so they are written here as numba intrinsics:
+
+- ``store4(a, i, j, v0, v1, v2, v3)`` / ``store2(...)``: write ``a[i, j:j + 4]`` (``j:j + 2``) of a
+  C-contiguous 2-D float64 array as one ``<4 x double>`` (``<2 x double>``) store (unaligned:
+  ``align 8``); the values are assembled in registers.
+- ``store4_stream`` / ``store2_stream``: the same store tagged ``!nontemporal`` (LLVM LangRef,
+  "store" instruction): the line is written without being read first and bypasses the caches.
+  Use for outputs that are far larger than the last-level cache and not read right away.
+- ``store_fence()``: a sequentially consistent ``fence``. Non-temporal stores are weakly ordered
+  on x86; a thread that wrote with them must fence before another thread reads the data (the
+  kernel fences at the end of each of its work units).
+
+No bounds are checked (the kernels index within their own loops); the element pointer is
+computed by numba's own ``get_item_pointer`` so strides and layout follow the array type.
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.core.extending import intrinsic
+
+__all__ = ["store2", "store2_stream", "store4", "store4_stream", "store_fence"]
+
+
+def _store_codegen(width: int, nontemporal: bool):
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1], args[2]], wraparound=False)
+        vty = ir.VectorType(ir.DoubleType(), width)
+        vec = ir.Constant(vty, ir.Undefined)
+        for n in range(width):
+            val = context.cast(builder, args[3 + n], signature.args[3 + n], types.float64)
+            vec = builder.insert_element(vec, val, ir.IntType(32)(n))
+        st = builder.store(vec, builder.bitcast(ptr, vty.as_pointer()), align=8)
+        if nontemporal:
+            st.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+        return context.get_dummy_value()
+
+    return codegen
+
+
+def _check_array(arr):
+    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64 and arr.layout == "C"):
+        raise TypeError(f"vector stores need a C-contiguous 2-D float64 array, got {arr}")
+
+
+@intrinsic
+def store4(typingctx, arr, i, j, v0, v1, v2, v3):
+    """``arr[i, j:j + 4] = v0, v1, v2, v3`` as one vector store."""
+    _check_array(arr)
+    return types.void(arr, i, j, v0, v1, v2, v3), _store_codegen(4, False)
+
+
+@intrinsic
+def store4_stream(typingctx, arr, i, j, v0, v1, v2, v3):
+    """``arr[i, j:j + 4] = v0, v1, v2, v3`` as one non-temporal vector store."""
+    _check_array(arr)
+    return types.void(arr, i, j, v0, v1, v2, v3), _store_codegen(4, True)
+
+
+@intrinsic
+def store2(typingctx, arr, i, j, v0, v1):
+    """``arr[i, j:j + 2] = v0, v1`` as one vector store."""
+    _check_array(arr)
+    return types.void(arr, i, j, v0, v1), _store_codegen(2, False)
+
+
+@intrinsic
+def store2_stream(typingctx, arr, i, j, v0, v1):
+    """``arr[i, j:j + 2] = v0, v1`` as one non-temporal vector store."""
+    _check_array(arr)
+    return types.void(arr, i, j, v0, v1), _store_codegen(2, True)
+
+
+@intrinsic
+def store_fence(typingctx):
+    """A sequentially consistent fence (orders this thread's non-temporal stores)."""
+
+    def codegen(context, builder, signature, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
