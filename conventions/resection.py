@@ -49,6 +49,7 @@ of origin that keeps the normal equations well conditioned); results are in the 
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -775,7 +776,8 @@ _ST_OK, _ST_START_FAILED, _ST_BEHIND, _ST_SINGULAR, _ST_CONVERT, _ST_BAD_INPUT, 
 # image solved in a second call), and skip (an image solved in the first call)
 _M_DLT, _M_GIVEN, _M_AUTO, _M_SKIP, _M_PLANAR = 0, 1, 2, 3, 4
 _M_NAMES = {_M_DLT: "dlt", _M_PLANAR: "planar"}  # the starts the kernel makes
-# per-image output layout of the kernel: floats F (C, _F_SIZE) and ints I (C, _I_SIZE)
+# per-image output layout of the kernel: floats F (C, _F_SIZE) and ints I (C, _I_SIZE); F[_F_COND] is
+# the normal matrix's condition number where it reaches the warning level 1e12, an upper bound below it
 _F_PARAMS, _F_COV, _F_STD, _F_SIGMA0, _F_COND, _F_COST, _F_INFO, _F_ROT, _F_LIN, _F_PLAN, _F_SIZE = (
     0, 6, 42, 48, 49, 50, 51, 54, 58, 59, 60)
 _I_ITERATIONS, _I_CONVERGED, _I_REASON, _I_STATUS, _I_BEHIND, _I_METHOD, _I_SIZE = 0, 1, 2, 3, 4, 5, 6
@@ -794,6 +796,7 @@ def _rot_code(system) -> int | None:
 
 if _numba is not None:
     _njit = _numba.njit(cache=True, nogil=True, boundscheck=False)
+    from numba import uintp as _uintp
 
     @_njit
     def _nb_elementary(a, axis, R, D, sign):  # pragma: no cover - jitted
@@ -1052,16 +1055,21 @@ if _numba is not None:
                 cX[i] += X[k, i]
         for i in range(3):
             cX[i] /= n
-        G = np.zeros((3, 3))
+        c0, c1, c2 = cX[0], cX[1], cX[2]
+        g00 = g01 = g02 = g11 = g12 = g22 = 0.0  # in registers, not in G: no store-load chains
         for k in range(s, s + n):
-            d0, d1, d2 = X[k, 0] - cX[0], X[k, 1] - cX[1], X[k, 2] - cX[2]
-            G[0, 0] += d0 * d0
-            G[0, 1] += d0 * d1
-            G[0, 2] += d0 * d2
-            G[1, 1] += d1 * d1
-            G[1, 2] += d1 * d2
-            G[2, 2] += d2 * d2
-        G[1, 0], G[2, 0], G[2, 1] = G[0, 1], G[0, 2], G[1, 2]
+            d0, d1, d2 = X[k, 0] - c0, X[k, 1] - c1, X[k, 2] - c2
+            g00 += d0 * d0
+            g01 += d0 * d1
+            g02 += d0 * d2
+            g11 += d1 * d1
+            g12 += d1 * d2
+            g22 += d2 * d2
+        G = np.empty((3, 3))
+        G[0, 0], G[1, 1], G[2, 2] = g00, g11, g22
+        G[0, 1] = G[1, 0] = g01
+        G[0, 2] = G[2, 0] = g02
+        G[1, 2] = G[2, 1] = g12
         ev = np.empty(3)
         if not _nb_jacobi_eig(G, ev, np.empty((3, 3))):
             return True, 0.0, 0.0  # (not reached for finite points; the reference path decides)
@@ -1072,6 +1080,14 @@ if _numba is not None:
         key = np.empty(n)
         for k in range(n):
             key[k] = X[s + k, 0] + np.pi * X[s + k, 1] + np.e * X[s + k, 2]
+        ks = np.sort(key)  # equal rows have equal keys: without equal neighbours, no duplicates
+        tie = False
+        for k in range(1, n):
+            if ks[k] == ks[k - 1]:
+                tie = True
+                break
+        if not tie:
+            return False, lin, plan
         o = np.argsort(key)
         a = 0
         while a < n:
@@ -1187,6 +1203,24 @@ if _numba is not None:
             cost += w[k, 0] * v0 * v0 + w[k, 1] * v1 * v1
         return cost, behind
 
+    #: points per block of :func:`_nb_eval`'s column-wise passes
+    _EVAL_BLOCK = 64
+
+    @_numba.njit(cache=True, nogil=True, boundscheck=False, fastmath={"reassoc"})
+    def _nb_gram(W, m, G):  # pragma: no cover - jitted
+        """``G[r1, r2] += sum_i W[r1, i] W[r2, i] + W[7 + r1, i] W[7 + r2, i]`` (r1 <= r2 < 7) over
+        the first ``m`` columns of the rows of ``W`` (flat, row stride ``_EVAL_BLOCK``); each sum
+        a simple loop that LLVM vectorises ("reassoc": summed in SIMD lanes)."""
+        B = _EVAL_BLOCK
+        for r1 in range(7):
+            for r2 in range(r1, 7):
+                a1, a2 = _uintp(r1 * B), _uintp(r2 * B)
+                b1, b2 = _uintp((7 + r1) * B), _uintp((7 + r2) * B)
+                acc = 0.0
+                for i in range(m):
+                    acc += W[a1 + i] * W[a2 + i] + W[b1 + i] * W[b2 + i]
+                G[r1, r2] += acc
+
     @_njit
     def _nb_eval(p, code, xy, X, w, s, n, f, x0, y0, v, N, g):  # pragma: no cover - jitted
         """One pass over an image's points at ``p``: residuals ``v`` (observed - computed; NaN for
@@ -1199,6 +1233,12 @@ if _numba is not None:
         ``dx/dp_j = ((dM_j Xh)_U - x (dM_j Xh)_lambda) / lambda`` (and y with V), where
         ``dM/dXs_j Xh = -K R^T e_j`` (eq 10: the same for every point) and
         ``dM/dtheta_j Xh = K dR_j^T (X - Xs)`` (eqs 11-13, dR_j the registry's d_matrix).
+
+        Evaluated column-wise in blocks of ``_EVAL_BLOCK`` points: a branch-free loop (a point
+        behind the camera counts in ``behind``, gets NaN residuals and weight 0) writes the
+        weighted rows ``a = sqrt(w_x) [dx/dp, v_x]`` and ``b = sqrt(w_y) [dy/dp, v_y]``, and
+        ``[N g; g^T cost]`` is their Gram matrix (:func:`_nb_gram`); both loops run in SIMD lanes.
+        The sums therefore come in another order than on the NumPy path: equal to rounding.
         """
         R = np.empty((3, 3))
         D = np.empty((3, 3, 3))
@@ -1211,164 +1251,97 @@ if _numba is not None:
                 A[i, j] = Ki * R[j, i]
                 for m in range(3):
                     Q[m, i, j] = Ki * D[m, j, i]
-        # written out in scalars (the sums stay in registers): dM/dXs_j Xh = -K R^T e_j (eq 10)
-        at0, at1, at2 = -A[0, 0], -A[0, 1], -A[0, 2]
-        bt0, bt1, bt2 = -A[1, 0], -A[1, 1], -A[1, 2]
-        ct0, ct1, ct2 = -A[2, 0], -A[2, 1], -A[2, 2]
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        g3 = 0.0
-        g4 = 0.0
-        g5 = 0.0
-        n00 = 0.0
-        n01 = 0.0
-        n02 = 0.0
-        n03 = 0.0
-        n04 = 0.0
-        n05 = 0.0
-        n11 = 0.0
-        n12 = 0.0
-        n13 = 0.0
-        n14 = 0.0
-        n15 = 0.0
-        n22 = 0.0
-        n23 = 0.0
-        n24 = 0.0
-        n25 = 0.0
-        n33 = 0.0
-        n34 = 0.0
-        n35 = 0.0
-        n44 = 0.0
-        n45 = 0.0
-        n55 = 0.0
-        cost = 0.0
+        # the pose's constants in scalars: the point loop reads only the point arrays
+        a00, a01, a02 = A[0, 0], A[0, 1], A[0, 2]
+        a10, a11, a12 = A[1, 0], A[1, 1], A[1, 2]
+        a20, a21, a22 = A[2, 0], A[2, 1], A[2, 2]
+        # dM/dXs_j Xh = -K R^T e_j (eq 10)
+        at0, at1, at2 = -a00, -a01, -a02
+        bt0, bt1, bt2 = -a10, -a11, -a12
+        ct0, ct1, ct2 = -a20, -a21, -a22
+        q000, q001, q002 = Q[0, 0, 0], Q[0, 0, 1], Q[0, 0, 2]
+        q010, q011, q012 = Q[0, 1, 0], Q[0, 1, 1], Q[0, 1, 2]
+        q020, q021, q022 = Q[0, 2, 0], Q[0, 2, 1], Q[0, 2, 2]
+        q100, q101, q102 = Q[1, 0, 0], Q[1, 0, 1], Q[1, 0, 2]
+        q110, q111, q112 = Q[1, 1, 0], Q[1, 1, 1], Q[1, 1, 2]
+        q120, q121, q122 = Q[1, 2, 0], Q[1, 2, 1], Q[1, 2, 2]
+        q200, q201, q202 = Q[2, 0, 0], Q[2, 0, 1], Q[2, 0, 2]
+        q210, q211, q212 = Q[2, 1, 0], Q[2, 1, 1], Q[2, 1, 2]
+        q220, q221, q222 = Q[2, 2, 0], Q[2, 2, 1], Q[2, 2, 2]
+        px, py, pz = p[0], p[1], p[2]
+        Bk = _uintp(_EVAL_BLOCK)
+        W = np.empty(17 * _EVAL_BLOCK)  # rows 0-6 a, 7-13 b, 14-15 v, 16 in front (1.0) or not (0.0)
+        G = np.zeros((7, 7))
         behind = 0
-        for k in range(s, s + n):
-            t0, t1, t2 = X[k, 0] - p[0], X[k, 1] - p[1], X[k, 2] - p[2]
-            U = A[0, 0] * t0 + A[0, 1] * t1 + A[0, 2] * t2
-            V = A[1, 0] * t0 + A[1, 1] * t1 + A[1, 2] * t2
-            L = A[2, 0] * t0 + A[2, 1] * t1 + A[2, 2] * t2
-            if not (L < 0.0):
-                behind += 1
-                v[k, 0] = np.nan
-                v[k, 1] = np.nan
-                continue
-            x = U / L
-            y = V / L
-            v0 = xy[k, 0] - (x0 + x)
-            v1 = xy[k, 1] - (y0 + y)
-            v[k, 0] = v0
-            v[k, 1] = v1
-            w0, w1 = w[k, 0], w[k, 1]
-            cost += w0 * v0 * v0 + w1 * v1 * v1
-            # dM/dtheta_m Xh = K dR_m^T (X - Xs) (eqs 11-13); then eq 9: (dU - x dlambda) / lambda
-            ar0 = Q[0, 0, 0] * t0 + Q[0, 0, 1] * t1 + Q[0, 0, 2] * t2
-            br0 = Q[0, 1, 0] * t0 + Q[0, 1, 1] * t1 + Q[0, 1, 2] * t2
-            cr0 = Q[0, 2, 0] * t0 + Q[0, 2, 1] * t1 + Q[0, 2, 2] * t2
-            ar1 = Q[1, 0, 0] * t0 + Q[1, 0, 1] * t1 + Q[1, 0, 2] * t2
-            br1 = Q[1, 1, 0] * t0 + Q[1, 1, 1] * t1 + Q[1, 1, 2] * t2
-            cr1 = Q[1, 2, 0] * t0 + Q[1, 2, 1] * t1 + Q[1, 2, 2] * t2
-            ar2 = Q[2, 0, 0] * t0 + Q[2, 0, 1] * t1 + Q[2, 0, 2] * t2
-            br2 = Q[2, 1, 0] * t0 + Q[2, 1, 1] * t1 + Q[2, 1, 2] * t2
-            cr2 = Q[2, 2, 0] * t0 + Q[2, 2, 1] * t1 + Q[2, 2, 2] * t2
-            iL = 1.0 / L
-            p0 = (at0 - x * ct0) * iL
-            q0 = (bt0 - y * ct0) * iL
-            p1 = (at1 - x * ct1) * iL
-            q1 = (bt1 - y * ct1) * iL
-            p2 = (at2 - x * ct2) * iL
-            q2 = (bt2 - y * ct2) * iL
-            p3 = (ar0 - x * cr0) * iL
-            q3 = (br0 - y * cr0) * iL
-            p4 = (ar1 - x * cr1) * iL
-            q4 = (br1 - y * cr1) * iL
-            p5 = (ar2 - x * cr2) * iL
-            q5 = (br2 - y * cr2) * iL
-            wv0 = w0 * v0
-            wv1 = w1 * v1
-            g0 += p0 * wv0 + q0 * wv1
-            g1 += p1 * wv0 + q1 * wv1
-            g2 += p2 * wv0 + q2 * wv1
-            g3 += p3 * wv0 + q3 * wv1
-            g4 += p4 * wv0 + q4 * wv1
-            g5 += p5 * wv0 + q5 * wv1
-            wp = w0 * p0
-            wq = w1 * q0
-            n00 += wp * p0 + wq * q0
-            n01 += wp * p1 + wq * q1
-            n02 += wp * p2 + wq * q2
-            n03 += wp * p3 + wq * q3
-            n04 += wp * p4 + wq * q4
-            n05 += wp * p5 + wq * q5
-            wp = w0 * p1
-            wq = w1 * q1
-            n11 += wp * p1 + wq * q1
-            n12 += wp * p2 + wq * q2
-            n13 += wp * p3 + wq * q3
-            n14 += wp * p4 + wq * q4
-            n15 += wp * p5 + wq * q5
-            wp = w0 * p2
-            wq = w1 * q2
-            n22 += wp * p2 + wq * q2
-            n23 += wp * p3 + wq * q3
-            n24 += wp * p4 + wq * q4
-            n25 += wp * p5 + wq * q5
-            wp = w0 * p3
-            wq = w1 * q3
-            n33 += wp * p3 + wq * q3
-            n34 += wp * p4 + wq * q4
-            n35 += wp * p5 + wq * q5
-            wp = w0 * p4
-            wq = w1 * q4
-            n44 += wp * p4 + wq * q4
-            n45 += wp * p5 + wq * q5
-            wp = w0 * p5
-            wq = w1 * q5
-            n55 += wp * p5 + wq * q5
-        g[0] = g0
-        g[1] = g1
-        g[2] = g2
-        g[3] = g3
-        g[4] = g4
-        g[5] = g5
-        N[0, 0] = n00
-        N[0, 1] = n01
-        N[1, 0] = n01
-        N[0, 2] = n02
-        N[2, 0] = n02
-        N[0, 3] = n03
-        N[3, 0] = n03
-        N[0, 4] = n04
-        N[4, 0] = n04
-        N[0, 5] = n05
-        N[5, 0] = n05
-        N[1, 1] = n11
-        N[1, 2] = n12
-        N[2, 1] = n12
-        N[1, 3] = n13
-        N[3, 1] = n13
-        N[1, 4] = n14
-        N[4, 1] = n14
-        N[1, 5] = n15
-        N[5, 1] = n15
-        N[2, 2] = n22
-        N[2, 3] = n23
-        N[3, 2] = n23
-        N[2, 4] = n24
-        N[4, 2] = n24
-        N[2, 5] = n25
-        N[5, 2] = n25
-        N[3, 3] = n33
-        N[3, 4] = n34
-        N[4, 3] = n34
-        N[3, 5] = n35
-        N[5, 3] = n35
-        N[4, 4] = n44
-        N[4, 5] = n45
-        N[5, 4] = n45
-        N[5, 5] = n55
-        return cost, behind
+        # flat views with unsigned indices (constant strides 3 and 2, no wraparound: affine
+        # accesses whose bounds LLVM can check, so it vectorises the loop; a signed*unsigned
+        # product would be a float index in numba and defeat that)
+        Xf, xyf, wf, vf = X.reshape(-1), xy.reshape(-1), w.reshape(-1), v.reshape(-1)
+        u1, u2, u3 = _uintp(1), _uintp(2), _uintp(3)
+        for b0 in range(0, n, _EVAL_BLOCK):
+            m = _uintp(min(_EVAL_BLOCK, n - b0))
+            base = _uintp(s + b0)
+            nb = 0
+            for i in range(m):
+                k = base + i
+                t0, t1, t2 = Xf[u3 * k] - px, Xf[u3 * k + u1] - py, Xf[u3 * k + u2] - pz
+                U = a00 * t0 + a01 * t1 + a02 * t2
+                V = a10 * t0 + a11 * t1 + a12 * t2
+                L = a20 * t0 + a21 * t1 + a22 * t2
+                front = L < 0.0
+                nb += 0 if front else 1
+                L = L if front else -1.0
+                x = U / L
+                y = V / L
+                v0 = xyf[u2 * k] - (x0 + x)
+                v1 = xyf[u2 * k + u1] - (y0 + y)
+                s0 = np.sqrt(wf[u2 * k])  # loaded unconditionally: a select, not a branch
+                s1 = np.sqrt(wf[u2 * k + u1])
+                s0 = s0 if front else 0.0
+                s1 = s1 if front else 0.0
+                # dM/dtheta_m Xh = K dR_m^T (X - Xs) (eqs 11-13); then eq 9: (dU - x dlambda) / lambda
+                ar0 = q000 * t0 + q001 * t1 + q002 * t2
+                br0 = q010 * t0 + q011 * t1 + q012 * t2
+                cr0 = q020 * t0 + q021 * t1 + q022 * t2
+                ar1 = q100 * t0 + q101 * t1 + q102 * t2
+                br1 = q110 * t0 + q111 * t1 + q112 * t2
+                cr1 = q120 * t0 + q121 * t1 + q122 * t2
+                ar2 = q200 * t0 + q201 * t1 + q202 * t2
+                br2 = q210 * t0 + q211 * t1 + q212 * t2
+                cr2 = q220 * t0 + q221 * t1 + q222 * t2
+                e0 = s0 / L
+                e1 = s1 / L
+                W[i] = (at0 - x * ct0) * e0
+                W[Bk + i] = (at1 - x * ct1) * e0
+                W[_uintp(2) * Bk + i] = (at2 - x * ct2) * e0
+                W[_uintp(3) * Bk + i] = (ar0 - x * cr0) * e0
+                W[_uintp(4) * Bk + i] = (ar1 - x * cr1) * e0
+                W[_uintp(5) * Bk + i] = (ar2 - x * cr2) * e0
+                W[_uintp(6) * Bk + i] = s0 * v0
+                W[_uintp(7) * Bk + i] = (bt0 - y * ct0) * e1
+                W[_uintp(8) * Bk + i] = (bt1 - y * ct1) * e1
+                W[_uintp(9) * Bk + i] = (bt2 - y * ct2) * e1
+                W[_uintp(10) * Bk + i] = (br0 - y * cr0) * e1
+                W[_uintp(11) * Bk + i] = (br1 - y * cr1) * e1
+                W[_uintp(12) * Bk + i] = (br2 - y * cr2) * e1
+                W[_uintp(13) * Bk + i] = s1 * v1
+                W[_uintp(14) * Bk + i] = v0
+                W[_uintp(15) * Bk + i] = v1
+                W[_uintp(16) * Bk + i] = 1.0 if front else 0.0
+            behind += nb
+            for i in range(m):
+                k = base + i
+                ok = W[_uintp(16) * Bk + i] > 0.0
+                r0, r1 = W[_uintp(14) * Bk + i], W[_uintp(15) * Bk + i]
+                vf[u2 * k] = r0 if ok else np.nan
+                vf[u2 * k + u1] = r1 if ok else np.nan
+            _nb_gram(W, m, G)
+        for i in range(6):
+            g[i] = G[i, 6]
+            for j in range(i, 6):
+                N[i, j] = G[i, j]
+                N[j, i] = G[i, j]
+        return G[6, 6], behind
 
     @_njit
     def _nb_null_vector(A, out):  # pragma: no cover - jitted
@@ -1787,6 +1760,29 @@ if _numba is not None:
         return ok
 
     @_njit
+    def _nb_condition(Ns, Qs, inverted):  # pragma: no cover - jitted
+        """The 2-norm condition number of the symmetric positive definite ``Ns`` where it reaches
+        the warning level 1e12, an upper bound below 1e12 otherwise; and False if the eigenvalue
+        iteration failed. The condition only decides the "nearly singular" warning: with ``Qs``
+        its inverse, ``cond_2 <= |Ns|_F |Qs|_F <= n cond_2`` (``|A|_2 <= |A|_F <= sqrt(n) |A|_2``),
+        so Jacobi's eigenvalues (the exact value) are needed only where that bound reaches 1e12
+        or the inversion failed."""
+        n = Ns.shape[0]
+        fa = 0.0
+        fb = 0.0
+        for i in range(n):
+            for j in range(n):
+                fa += Ns[i, j] * Ns[i, j]
+                fb += Qs[i, j] * Qs[i, j]
+        bound = np.sqrt(fa) * np.sqrt(fb)
+        if inverted and bound < 1e12:
+            return bound, True
+        ev = np.empty(n)
+        if not _nb_jacobi_eig(Ns, ev, np.empty((n, n))):
+            return np.inf, False
+        return (ev[n - 1] / ev[0] if ev[0] > 0 else np.inf), True
+
+    @_njit
     def _nb_solve_image(c, xy, X, w, starts, counts, f, x0, y0, code, out_code, method, params0, max_it, tol,
                         F, I, v):  # pragma: no cover - jitted
         """One image: DLT start (method 0) or the given start, in-front check, LM loop
@@ -1921,18 +1917,16 @@ if _numba is not None:
         for i in range(6):
             for j in range(6):
                 Ns[i, j] = N[i, j] / (sc[i] * sc[j])
-        ev6 = np.empty(6)
-        if not _nb_jacobi_eig(Ns, ev6, np.empty((6, 6))):
+        Qs = np.empty((6, 6))
+        inverted = _nb_inverse(Ns, Qs)
+        cond, ok = _nb_condition(Ns, Qs, inverted)
+        F[c, _F_COND] = cond
+        if not (ok and inverted):
             status[c] = _ST_SINGULAR
             return
-        F[c, _F_COND] = ev6[5] / ev6[0] if ev6[0] > 0 else np.inf
         red = 2 * n - 6
         s0c = np.sqrt(cost / max(red, 1)) if red > 0 else np.nan
         F[c, _F_SIGMA0] = s0c
-        Qs = np.empty((6, 6))
-        if not _nb_inverse(Ns, Qs):
-            status[c] = _ST_SINGULAR
-            return
         for i in range(6):
             for j in range(6):
                 F[c, _F_COV + 6 * i + j] = s0c * s0c * (Qs[i, j] / (sc[i] * sc[j]))
@@ -2104,15 +2098,31 @@ def _check_in_front(params, system, f, x0, y0, X, xy, w, cam, starts, counts, me
 PARALLEL_MIN_OBSERVATIONS = 4000
 
 
+_POOL: list = []
+_POOL_LOCK = threading.Lock()
+
+
+def _thread_pool():
+    """The worker threads of ``parallel=True`` (one per usable core), created once and kept: a
+    fresh pool per call starts threads whose malloc arenas are cold, and the kernel's small
+    allocations then page-fault (measured: 8-12 ms instead of 7-8 ms per 400-image call)."""
+    with _POOL_LOCK:
+        if not _POOL:
+            import os
+            from concurrent.futures import ThreadPoolExecutor
+
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+            _POOL.append((ThreadPoolExecutor(max(1, cores), thread_name_prefix="conventions-resect"), max(1, cores)))
+        return _POOL[0]
+
+
 def _solve_threads(xy_s, X_s, w, starts, counts, f_arr, x0_arr, y0_arr, code, out_code, method, params0, origin,
                    have_origin, max_it, tol):
     """``_nb_solve_serial`` over contiguous shares of the images on one thread per core (the
     kernel is ``nogil``): the same per-image results, in the same arrays."""
-    import os
-    from concurrent.futures import ThreadPoolExecutor
-
     C = starts.shape[0]
-    T = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1), C))
+    pool, cores = _thread_pool()
+    T = max(1, min(cores, C))
     if not have_origin:  # the common origin first, exactly as the kernel forms it
         origin, _ = _nb_prepare(X_s, origin, False)
     cuts = np.linspace(0, C, T + 1).astype(np.int64)
@@ -2123,9 +2133,8 @@ def _solve_threads(xy_s, X_s, w, starts, counts, f_arr, x0_arr, y0_arr, code, ou
                                 x0_arr[a:b], y0_arr[a:b], code, out_code, method[a:b], params0[a:b], origin, True,
                                 max_it, tol)
 
-    with ThreadPoolExecutor(T) as pool:
-        parts = list(pool.map(lambda ab: share(*ab), [(int(cuts[t]), int(cuts[t + 1])) for t in range(T)
-                                                      if cuts[t + 1] > cuts[t]]))
+    parts = list(pool.map(lambda ab: share(*ab), [(int(cuts[t]), int(cuts[t + 1])) for t in range(T)
+                                                  if cuts[t + 1] > cuts[t]]))
     F = np.concatenate([p[0] for p in parts])
     I = np.concatenate([p[1] for p in parts])
     v = np.concatenate([p[2] for p in parts])

@@ -405,3 +405,25 @@ def test_small_dense_kernels_against_numpy():
         assert RS._nb_inverse(S, inv)
         # Gauss-Jordan is backward stable: |inv S - I| ~ eps cond(S); 500 eps cond(S) bounds it
         np.testing.assert_allclose(inv @ S, np.eye(6), rtol=0, atol=1e-13 * np.linalg.cond(S) + 1e-13, err_msg=str(k))
+
+
+@pytest.mark.parametrize("log_cond", [0.5, 3.0, 9.0, 11.5, 11.99, 12.3, 14.0])
+def test_condition_is_exact_at_the_warning_level_and_a_tight_bound_below(log_cond):
+    # the kernel's condition number decides the "nearly singular" warning (>= 1e12): it must be
+    # the exact 2-norm condition (np.linalg.cond) from 1e12 on, and an upper bound within the
+    # Frobenius factor n = 6 below, so the warning fires exactly where the reference path's does
+    rng = np.random.default_rng(int(log_cond * 100))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    ev = np.logspace(0.0, log_cond, 6)
+    Ns = (V * ev) @ V.T
+    Ns = 0.5 * (Ns + Ns.T)
+    Qs = np.empty((6, 6))
+    inverted = RS._nb_inverse(Ns, Qs)
+    cond, ok = RS._nb_condition(Ns, Qs, inverted)
+    true = np.linalg.cond(Ns)
+    assert ok, log_cond
+    assert (cond >= 1e12) == (true >= 1e12), (log_cond, cond, true)  # the same warning decision
+    if true >= 1e12:
+        assert cond == pytest.approx(true, rel=1e-3), (log_cond, cond, true)  # Jacobi vs LAPACK at cond 1e14
+    else:  # the bound, or the exact value where the bound reached 1e12 (Jacobi vs LAPACK: 1e-3)
+        assert true * (1 - 1e-3) <= cond <= 6.0 * true, (log_cond, cond, true)
