@@ -1869,8 +1869,12 @@ if _numba is not None:
                     fin_delta = False
             for i in range(6):
                 trial[i] = p[i] + (trial[i] if fin_delta else 0.0)
-            # the trial's cost, and its linearisation (used if accepted and not converged)
-            cost_t, behind_t = _nb_eval(trial, code, xy, X, w, s, n, fc, x0c, y0c, v, Nt, gt)
+            # the trial's cost, and its linearisation (used if accepted and not converged: after a
+            # small step the loop ends whatever the outcome, so the cost alone is evaluated)
+            if small:
+                cost_t, behind_t = _nb_cost(trial, code, xy, X, w, s, n, fc, x0c, y0c, v)
+            else:
+                cost_t, behind_t = _nb_eval(trial, code, xy, X, w, s, n, fc, x0c, y0c, v, Nt, gt)
             if behind_t > 0 or not np.isfinite(cost_t):
                 cost_t = np.inf
             accept = (cost_t < cost) or (small and (cost_t <= cost * (1 + 1e-12) + 1e-30))
