@@ -895,24 +895,56 @@ if _numba is not None:
                     D[i, a, b] = acc
 
     @_njit
+    def _nb_elem_t(a, axis):  # pragma: no cover - jitted
+        """The elementary rotation about ``axis`` by ``a`` and its derivative d/da, as row-major
+        9-tuples (the same matrices as :func:`_nb_elementary`)."""
+        c, s = np.cos(a), np.sin(a)
+        if axis == 0:
+            return (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c), (0.0, 0.0, 0.0, 0.0, -s, -c, 0.0, c, -s)
+        if axis == 1:
+            return (c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c), (-s, 0.0, c, 0.0, 0.0, 0.0, -c, 0.0, -s)
+        return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0), (-s, -c, 0.0, c, -s, 0.0, 0.0, 0.0, 0.0)
+
+    @_njit
+    def _nb_mm_t(A, B):  # pragma: no cover - jitted
+        """Product of two row-major 3 x 3 matrices held as 9-tuples."""
+        return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+                A[0] * B[2] + A[1] * B[5] + A[2] * B[8], A[3] * B[0] + A[4] * B[3] + A[5] * B[6],
+                A[3] * B[1] + A[4] * B[4] + A[5] * B[7], A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+                A[6] * B[0] + A[7] * B[3] + A[8] * B[6], A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+                A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+    @_njit
+    def _nb_euler(code, a0, a1, a2, R, D):  # pragma: no cover - jitted
+        """:func:`_nb_rotation` for phi-omega-kappa (code 0: Ry(-phi) Rx(omega) Rz(kappa)) and
+        omega-phi-kappa (code 1: Rx(omega) Ry(phi) Rz(kappa)): R = A B C, dR/dp = (dA B C, A dB C,
+        A B dC), the same products as the array form, held in tuples (registers, no allocation)."""
+        if code == 0:
+            A, dA = _nb_elem_t(-a0, 1)
+            dA = (-dA[0], -dA[1], -dA[2], -dA[3], -dA[4], -dA[5], -dA[6], -dA[7], -dA[8])  # d(-phi)/dphi
+            B, dB = _nb_elem_t(a1, 0)
+        else:
+            A, dA = _nb_elem_t(a0, 0)
+            B, dB = _nb_elem_t(a1, 1)
+        C, dC = _nb_elem_t(a2, 2)
+        BC = _nb_mm_t(B, C)
+        AB = _nb_mm_t(A, B)
+        Rt = _nb_mm_t(A, BC)
+        D0 = _nb_mm_t(dA, BC)
+        D1 = _nb_mm_t(_nb_mm_t(A, dB), C)
+        D2 = _nb_mm_t(AB, dC)
+        for i in range(3):
+            for j in range(3):
+                R[i, j] = Rt[3 * i + j]
+                D[0, i, j] = D0[3 * i + j]
+                D[1, i, j] = D1[3 * i + j]
+                D[2, i, j] = D2[3 * i + j]
+
+    @_njit
     def _nb_rotation(code, p, R, D):  # pragma: no cover - jitted
         """R_world_from_cam (3, 3) and dR/dp (3, 3, 3) of the system ``code`` at ``p`` (3,)."""
-        if code == 0 or code == 1:
-            work = np.empty((7, 3, 3))
-            A, dA, B, dB, Cm, dC, tmp = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
-        if code == 0:  # phi-omega-kappa: Ry(-phi) Rx(omega) Rz(kappa)
-            _nb_elementary(-p[0], 1, A, dA, -1.0)
-            _nb_elementary(p[1], 0, B, dB, 1.0)
-            _nb_elementary(p[2], 2, Cm, dC, 1.0)
-        elif code == 1:  # omega-phi-kappa: Rx(omega) Ry(phi) Rz(kappa)
-            _nb_elementary(p[0], 0, A, dA, 1.0)
-            _nb_elementary(p[1], 1, B, dB, 1.0)
-            _nb_elementary(p[2], 2, Cm, dC, 1.0)
-        if code == 0 or code == 1:
-            _nb_mmm(A, B, Cm, R, tmp)
-            _nb_mmm(dA, B, Cm, D[0], tmp)
-            _nb_mmm(A, dB, Cm, D[1], tmp)
-            _nb_mmm(A, B, dC, D[2], tmp)
+        if code == 0 or code == 1:  # products of three elementary rotations, in scalars (no arrays)
+            _nb_euler(code, p[0], p[1], p[2], R, D)
         elif code == 2:
             _nb_axis_angle(p, R, D)
         elif code == 4:  # opencv-rvec: R = exp([r]x)^T F, F = diag(1, -1, -1)
@@ -1209,20 +1241,91 @@ if _numba is not None:
     @_numba.njit(cache=True, nogil=True, boundscheck=False, fastmath={"reassoc"})
     def _nb_gram(W, m, G):  # pragma: no cover - jitted
         """``G[r1, r2] += sum_i W[r1, i] W[r2, i] + W[7 + r1, i] W[7 + r2, i]`` (r1 <= r2 < 7) over
-        the first ``m`` columns of the rows of ``W`` (flat, row stride ``_EVAL_BLOCK``); each sum
-        a simple loop that LLVM vectorises ("reassoc": summed in SIMD lanes)."""
-        B = _EVAL_BLOCK
-        for r1 in range(7):
-            for r2 in range(r1, 7):
-                a1, a2 = _uintp(r1 * B), _uintp(r2 * B)
-                b1, b2 = _uintp((7 + r1) * B), _uintp((7 + r2) * B)
-                acc = 0.0
-                for i in range(m):
-                    acc += W[a1 + i] * W[a2 + i] + W[b1 + i] * W[b2 + i]
-                G[r1, r2] += acc
+        the first ``m`` columns of the rows of ``W`` (flat, row stride ``_EVAL_BLOCK``): one loop over
+        the columns with the 28 sums in registers, which LLVM vectorises ("reassoc": summed in SIMD
+        lanes; written out, as 28 short loops would each pay their own setup and remainder)."""
+        B = _uintp(_EVAL_BLOCK)
+        g00 = g01 = g02 = g03 = g04 = g05 = g06 = g11 = g12 = g13 = g14 = g15 = g16 = g22 = g23 = g24 = g25 = g26 = g33 = g34 = g35 = g36 = g44 = g45 = g46 = g55 = g56 = g66 = 0.0
+        for i in range(m):
+            w0 = W[i]
+            w1 = W[_uintp(1) * B + i]
+            w2 = W[_uintp(2) * B + i]
+            w3 = W[_uintp(3) * B + i]
+            w4 = W[_uintp(4) * B + i]
+            w5 = W[_uintp(5) * B + i]
+            w6 = W[_uintp(6) * B + i]
+            w7 = W[_uintp(7) * B + i]
+            w8 = W[_uintp(8) * B + i]
+            w9 = W[_uintp(9) * B + i]
+            w10 = W[_uintp(10) * B + i]
+            w11 = W[_uintp(11) * B + i]
+            w12 = W[_uintp(12) * B + i]
+            w13 = W[_uintp(13) * B + i]
+            g00 += w0 * w0 + w7 * w7
+            g01 += w0 * w1 + w7 * w8
+            g02 += w0 * w2 + w7 * w9
+            g03 += w0 * w3 + w7 * w10
+            g04 += w0 * w4 + w7 * w11
+            g05 += w0 * w5 + w7 * w12
+            g06 += w0 * w6 + w7 * w13
+            g11 += w1 * w1 + w8 * w8
+            g12 += w1 * w2 + w8 * w9
+            g13 += w1 * w3 + w8 * w10
+            g14 += w1 * w4 + w8 * w11
+            g15 += w1 * w5 + w8 * w12
+            g16 += w1 * w6 + w8 * w13
+            g22 += w2 * w2 + w9 * w9
+            g23 += w2 * w3 + w9 * w10
+            g24 += w2 * w4 + w9 * w11
+            g25 += w2 * w5 + w9 * w12
+            g26 += w2 * w6 + w9 * w13
+            g33 += w3 * w3 + w10 * w10
+            g34 += w3 * w4 + w10 * w11
+            g35 += w3 * w5 + w10 * w12
+            g36 += w3 * w6 + w10 * w13
+            g44 += w4 * w4 + w11 * w11
+            g45 += w4 * w5 + w11 * w12
+            g46 += w4 * w6 + w11 * w13
+            g55 += w5 * w5 + w12 * w12
+            g56 += w5 * w6 + w12 * w13
+            g66 += w6 * w6 + w13 * w13
+        G[0, 0] += g00
+        G[0, 1] += g01
+        G[0, 2] += g02
+        G[0, 3] += g03
+        G[0, 4] += g04
+        G[0, 5] += g05
+        G[0, 6] += g06
+        G[1, 1] += g11
+        G[1, 2] += g12
+        G[1, 3] += g13
+        G[1, 4] += g14
+        G[1, 5] += g15
+        G[1, 6] += g16
+        G[2, 2] += g22
+        G[2, 3] += g23
+        G[2, 4] += g24
+        G[2, 5] += g25
+        G[2, 6] += g26
+        G[3, 3] += g33
+        G[3, 4] += g34
+        G[3, 5] += g35
+        G[3, 6] += g36
+        G[4, 4] += g44
+        G[4, 5] += g45
+        G[4, 6] += g46
+        G[5, 5] += g55
+        G[5, 6] += g56
+        G[6, 6] += g66
 
     @_njit
     def _nb_eval(p, code, xy, X, w, s, n, f, x0, y0, v, N, g):  # pragma: no cover - jitted
+        """:func:`_nb_eval_into` with fresh scratch arrays."""
+        return _nb_eval_into(p, code, xy, X, w, s, n, f, x0, y0, v, N, g, np.empty((3, 3)), np.empty((3, 3, 3)),
+                             np.empty(17 * _EVAL_BLOCK), np.empty((7, 7)))
+
+    @_njit
+    def _nb_eval_into(p, code, xy, X, w, s, n, f, x0, y0, v, N, g, R, D, W, G):  # pragma: no cover - jitted
         """One pass over an image's points at ``p``: residuals ``v`` (observed - computed; NaN for
         points behind), the weighted cost, the number of points behind the camera (lambda >= 0),
         and the normal equations ``N = J^T W J`` (6, 6), ``g = J^T W v`` of the matrix-model
@@ -1240,38 +1343,32 @@ if _numba is not None:
         ``[N g; g^T cost]`` is their Gram matrix (:func:`_nb_gram`); both loops run in SIMD lanes.
         The sums therefore come in another order than on the NumPy path: equal to rounding.
         """
-        R = np.empty((3, 3))
-        D = np.empty((3, 3, 3))
         _nb_rotation(code, p[3:6], R, D)
-        A = np.empty((3, 3))  # K R^T, K = diag(-f, -f, 1) (eq 4)
-        Q = np.empty((3, 3, 3))  # K dR_j^T
-        for i in range(3):
-            Ki = -f if i < 2 else 1.0
-            for j in range(3):
-                A[i, j] = Ki * R[j, i]
-                for m in range(3):
-                    Q[m, i, j] = Ki * D[m, j, i]
-        # the pose's constants in scalars: the point loop reads only the point arrays
-        a00, a01, a02 = A[0, 0], A[0, 1], A[0, 2]
-        a10, a11, a12 = A[1, 0], A[1, 1], A[1, 2]
-        a20, a21, a22 = A[2, 0], A[2, 1], A[2, 2]
+        # the pose's constants in scalars (the point loop reads only the point arrays):
+        # A = K R^T, Q_m = K dR_m^T with K = diag(-f, -f, 1) (eq 4)
+        nf = -f
+        a00, a01, a02 = nf * R[0, 0], nf * R[1, 0], nf * R[2, 0]
+        a10, a11, a12 = nf * R[0, 1], nf * R[1, 1], nf * R[2, 1]
+        a20, a21, a22 = R[0, 2], R[1, 2], R[2, 2]
         # dM/dXs_j Xh = -K R^T e_j (eq 10)
         at0, at1, at2 = -a00, -a01, -a02
         bt0, bt1, bt2 = -a10, -a11, -a12
         ct0, ct1, ct2 = -a20, -a21, -a22
-        q000, q001, q002 = Q[0, 0, 0], Q[0, 0, 1], Q[0, 0, 2]
-        q010, q011, q012 = Q[0, 1, 0], Q[0, 1, 1], Q[0, 1, 2]
-        q020, q021, q022 = Q[0, 2, 0], Q[0, 2, 1], Q[0, 2, 2]
-        q100, q101, q102 = Q[1, 0, 0], Q[1, 0, 1], Q[1, 0, 2]
-        q110, q111, q112 = Q[1, 1, 0], Q[1, 1, 1], Q[1, 1, 2]
-        q120, q121, q122 = Q[1, 2, 0], Q[1, 2, 1], Q[1, 2, 2]
-        q200, q201, q202 = Q[2, 0, 0], Q[2, 0, 1], Q[2, 0, 2]
-        q210, q211, q212 = Q[2, 1, 0], Q[2, 1, 1], Q[2, 1, 2]
-        q220, q221, q222 = Q[2, 2, 0], Q[2, 2, 1], Q[2, 2, 2]
+        q000, q001, q002 = nf * D[0, 0, 0], nf * D[0, 1, 0], nf * D[0, 2, 0]
+        q010, q011, q012 = nf * D[0, 0, 1], nf * D[0, 1, 1], nf * D[0, 2, 1]
+        q020, q021, q022 = D[0, 0, 2], D[0, 1, 2], D[0, 2, 2]
+        q100, q101, q102 = nf * D[1, 0, 0], nf * D[1, 1, 0], nf * D[1, 2, 0]
+        q110, q111, q112 = nf * D[1, 0, 1], nf * D[1, 1, 1], nf * D[1, 2, 1]
+        q120, q121, q122 = D[1, 0, 2], D[1, 1, 2], D[1, 2, 2]
+        q200, q201, q202 = nf * D[2, 0, 0], nf * D[2, 1, 0], nf * D[2, 2, 0]
+        q210, q211, q212 = nf * D[2, 0, 1], nf * D[2, 1, 1], nf * D[2, 2, 1]
+        q220, q221, q222 = D[2, 0, 2], D[2, 1, 2], D[2, 2, 2]
         px, py, pz = p[0], p[1], p[2]
         Bk = _uintp(_EVAL_BLOCK)
-        W = np.empty(17 * _EVAL_BLOCK)  # rows 0-6 a, 7-13 b, 14-15 v, 16 in front (1.0) or not (0.0)
-        G = np.zeros((7, 7))
+        # W: rows 0-6 a, 7-13 b, 14-15 v, 16 in front (1.0) or not (0.0), of one block
+        for i in range(7):
+            for j in range(7):
+                G[i, j] = 0.0
         behind = 0
         # flat views with unsigned indices (constant strides 3 and 2, no wraparound: affine
         # accesses whose bounds LLVM can check, so it vectorises the loop; a signed*unsigned
@@ -1833,7 +1930,9 @@ if _numba is not None:
         Nt = np.zeros((6, 6))
         gt = np.zeros(6)
         # the start: cost, in-front check (_check_in_front) and the first linearisation in one pass
-        cost, behind = _nb_eval(p, code, xy, X, w, s, n, fc, x0c, y0c, v, N, g)
+        # the passes' scratch, allocated once per image
+        Rw, Dw, Ww, Gw = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(17 * _EVAL_BLOCK), np.empty((7, 7))
+        cost, behind = _nb_eval_into(p, code, xy, X, w, s, n, fc, x0c, y0c, v, N, g, Rw, Dw, Ww, Gw)
         if behind > 0:
             status[c] = _ST_BEHIND
             I[c, _I_BEHIND] = behind
@@ -1874,7 +1973,7 @@ if _numba is not None:
             if small:
                 cost_t, behind_t = _nb_cost(trial, code, xy, X, w, s, n, fc, x0c, y0c, v)
             else:
-                cost_t, behind_t = _nb_eval(trial, code, xy, X, w, s, n, fc, x0c, y0c, v, Nt, gt)
+                cost_t, behind_t = _nb_eval_into(trial, code, xy, X, w, s, n, fc, x0c, y0c, v, Nt, gt, Rw, Dw, Ww, Gw)
             if behind_t > 0 or not np.isfinite(cost_t):
                 cost_t = np.inf
             accept = (cost_t < cost) or (small and (cost_t <= cost * (1 + 1e-12) + 1e-30))
