@@ -1108,18 +1108,29 @@ if _numba is not None:
         e0, e1, e2 = np.sqrt(max(ev[0], 0.0)), np.sqrt(max(ev[1], 0.0)), np.sqrt(max(ev[2], 0.0))
         lin = e1 / e2 if e2 > 0 else 0.0
         plan = e0 / e2 if e2 > 0 else 0.0
-        # duplicates: sort on a fixed projection, compare runs of equal keys exactly
+        # duplicates: equal rows have equal keys (a fixed projection of the point; "+ 0.0" makes a
+        # -0.0 key +0.0, so rows equal under == always give the same bits). The keys go into an
+        # open-addressing hash table (O(n), no sort); rows whose keys collide exactly are compared
         key = np.empty(n)
         for k in range(n):
-            key[k] = X[s + k, 0] + np.pi * X[s + k, 1] + np.e * X[s + k, 2]
-        ks = np.sort(key)  # equal rows have equal keys: without equal neighbours, no duplicates
-        tie = False
-        for k in range(1, n):
-            if ks[k] == ks[k - 1]:
-                tie = True
-                break
-        if not tie:
-            return False, lin, plan
+            key[k] = (X[s + k, 0] + np.pi * X[s + k, 1] + np.e * X[s + k, 2]) + 0.0
+        bits = key.view(np.uint64)
+        logt = 4
+        while (1 << logt) < 2 * n:
+            logt += 1
+        mask = (1 << logt) - 1
+        table = np.full(1 << logt, -1, np.int64)
+        for k in range(n):
+            h = ((bits[k] * _uintp(0x9E3779B97F4A7C15)) >> _uintp(64 - logt)) & _uintp(mask)
+            while table[h] >= 0:
+                j = table[h]
+                if key[j] == key[k]:
+                    kj, kk = s + j, s + k
+                    if X[kj, 0] == X[kk, 0] and X[kj, 1] == X[kk, 1] and X[kj, 2] == X[kk, 2]:
+                        return True, lin, plan
+                h = (h + _uintp(1)) & _uintp(mask)
+            table[h] = k
+        return False, lin, plan
         o = np.argsort(key)
         a = 0
         while a < n:
@@ -1469,8 +1480,12 @@ if _numba is not None:
         v = np.empty(n)
         for i in range(n):
             v[i] = 1.0 + 0.1 * i  # not orthogonal to a null vector of a DLT normal matrix in practice
-        nv = np.sqrt(np.sum(v * v))
-        v /= nv
+        nv = 0.0
+        for i in range(n):
+            nv += v[i] * v[i]
+        nv = np.sqrt(nv)
+        for i in range(n):
+            v[i] /= nv
         y = np.empty(n)
         for _ in range(60):
             for i in range(n):  # L y = v
@@ -1483,7 +1498,10 @@ if _numba is not None:
                 for k in range(i + 1, n):
                     acc -= L[k, i] * y[k]
                 y[i] = acc / L[i, i]
-            ny = np.sqrt(np.sum(y * y))
+            ny = 0.0
+            for i in range(n):
+                ny += y[i] * y[i]
+            ny = np.sqrt(ny)
             if not (ny > 0) or not np.isfinite(ny):
                 break
             dot = 0.0
@@ -1710,53 +1728,123 @@ if _numba is not None:
             out_p[3 + i] = rot[i]
         return True
 
+    @_numba.njit(cache=True, nogil=True, boundscheck=False, fastmath={"reassoc"})
+    def _nb_dlt_moments(xy, x0, y0, X, s, n, cX, cx, S, Sx, Sy, Sr):  # pragma: no cover - jitted
+        """The normalisation of the DLT (H&Z sec. 4.4: centroids cX, cx of the points and of the
+        reduced photo coordinates, scales sX = sqrt(3) / rms distance, sx = sqrt(2) / rms) and the
+        4 x 4 blocks of its A^T A (upper triangles): S = sum Xh Xh^T, Sx = sum x Xh Xh^T,
+        Sy = sum y Xh Xh^T, Sr = sum (x^2 + y^2) Xh Xh^T of the normalised Xh = [X, 1], x, y.
+        Loops over the points with the sums in registers over flat views with unsigned indices,
+        vectorised ("reassoc": the sums in SIMD lanes, equal to rounding). Returns (sX, sx)."""
+        Xf, xyf = X.reshape(-1), xy.reshape(-1)
+        u1, u2, u3 = _uintp(1), _uintp(2), _uintp(3)
+        us = _uintp(s)
+        m = _uintp(n)
+        c0 = c1 = c2 = d0 = d1 = 0.0
+        for i in range(m):
+            k = us + i
+            c0 += Xf[u3 * k]
+            c1 += Xf[u3 * k + u1]
+            c2 += Xf[u3 * k + u2]
+            d0 += xyf[u2 * k] - x0  # reduced photo coordinates (x - x0, y - y0)
+            d1 += xyf[u2 * k + u1] - y0
+        c0, c1, c2, d0, d1 = c0 / n, c1 / n, c2 / n, d0 / n, d1 / n
+        sXX = sxx = 0.0
+        for i in range(m):
+            k = us + i
+            e0, e1, e2 = Xf[u3 * k] - c0, Xf[u3 * k + u1] - c1, Xf[u3 * k + u2] - c2
+            f0, f1 = (xyf[u2 * k] - x0) - d0, (xyf[u2 * k + u1] - y0) - d1
+            sXX += e0 * e0 + e1 * e1 + e2 * e2
+            sxx += f0 * f0 + f1 * f1
+        sX = np.sqrt(3.0) / max(np.sqrt(sXX / n), 1e-300)
+        sx = np.sqrt(2.0) / max(np.sqrt(sxx / n), 1e-300)
+        s00 = s01 = s02 = s03 = s11 = s12 = s13 = s22 = s23 = s33 = 0.0
+        sx00 = sx01 = sx02 = sx03 = sx11 = sx12 = sx13 = sx22 = sx23 = sx33 = 0.0
+        sy00 = sy01 = sy02 = sy03 = sy11 = sy12 = sy13 = sy22 = sy23 = sy33 = 0.0
+        sr00 = sr01 = sr02 = sr03 = sr11 = sr12 = sr13 = sr22 = sr23 = sr33 = 0.0
+        for i in range(m):
+            k = us + i
+            h0 = (Xf[u3 * k] - c0) * sX
+            h1 = (Xf[u3 * k + u1] - c1) * sX
+            h2 = (Xf[u3 * k + u2] - c2) * sX
+            xn0 = ((xyf[u2 * k] - x0) - d0) * sx
+            xn1 = ((xyf[u2 * k + u1] - y0) - d1) * sx
+            rr = xn0 * xn0 + xn1 * xn1
+            hh = h0 * h0
+            s00 += hh
+            sx00 += xn0 * hh
+            sy00 += xn1 * hh
+            sr00 += rr * hh
+            hh = h0 * h1
+            s01 += hh
+            sx01 += xn0 * hh
+            sy01 += xn1 * hh
+            sr01 += rr * hh
+            hh = h0 * h2
+            s02 += hh
+            sx02 += xn0 * hh
+            sy02 += xn1 * hh
+            sr02 += rr * hh
+            hh = h0
+            s03 += hh
+            sx03 += xn0 * hh
+            sy03 += xn1 * hh
+            sr03 += rr * hh
+            hh = h1 * h1
+            s11 += hh
+            sx11 += xn0 * hh
+            sy11 += xn1 * hh
+            sr11 += rr * hh
+            hh = h1 * h2
+            s12 += hh
+            sx12 += xn0 * hh
+            sy12 += xn1 * hh
+            sr12 += rr * hh
+            hh = h1
+            s13 += hh
+            sx13 += xn0 * hh
+            sy13 += xn1 * hh
+            sr13 += rr * hh
+            hh = h2 * h2
+            s22 += hh
+            sx22 += xn0 * hh
+            sy22 += xn1 * hh
+            sr22 += rr * hh
+            hh = h2
+            s23 += hh
+            sx23 += xn0 * hh
+            sy23 += xn1 * hh
+            sr23 += rr * hh
+            hh = 1.0
+            s33 += hh
+            sx33 += xn0 * hh
+            sy33 += xn1 * hh
+            sr33 += rr * hh
+        cX[0], cX[1], cX[2], cx[0], cx[1] = c0, c1, c2, d0, d1
+        S[0, 0], Sx[0, 0], Sy[0, 0], Sr[0, 0] = s00, sx00, sy00, sr00
+        S[0, 1], Sx[0, 1], Sy[0, 1], Sr[0, 1] = s01, sx01, sy01, sr01
+        S[0, 2], Sx[0, 2], Sy[0, 2], Sr[0, 2] = s02, sx02, sy02, sr02
+        S[0, 3], Sx[0, 3], Sy[0, 3], Sr[0, 3] = s03, sx03, sy03, sr03
+        S[1, 1], Sx[1, 1], Sy[1, 1], Sr[1, 1] = s11, sx11, sy11, sr11
+        S[1, 2], Sx[1, 2], Sy[1, 2], Sr[1, 2] = s12, sx12, sy12, sr12
+        S[1, 3], Sx[1, 3], Sy[1, 3], Sr[1, 3] = s13, sx13, sy13, sr13
+        S[2, 2], Sx[2, 2], Sy[2, 2], Sr[2, 2] = s22, sx22, sy22, sr22
+        S[2, 3], Sx[2, 3], Sy[2, 3], Sr[2, 3] = s23, sx23, sy23, sr23
+        S[3, 3], Sx[3, 3], Sy[3, 3], Sr[3, 3] = s33, sx33, sy33, sr33
+        return sX, sx
+
     @_njit
     def _nb_dlt_start(xy, x0, y0, X, s, n, f, code, out_p):  # pragma: no cover - jitted
         """``_dlt_M`` + ``_decompose_M`` for one image: the DLT (normalised, H&Z sec. 4.4), M
         decomposed into K R^T [I | -Xs]; parameters (Xs, rotation of ``code``) into ``out_p``.
         False when the start fails (the reference path raises its ResectionError)."""
-        cX = np.zeros(3)
-        cx = np.zeros(2)
-        for k in range(s, s + n):
-            for i in range(3):
-                cX[i] += X[k, i]
-            cx[0] += xy[k, 0] - x0  # reduced photo coordinates (x - x0, y - y0)
-            cx[1] += xy[k, 1] - y0
-        for i in range(3):
-            cX[i] /= n
-        cx[0] /= n
-        cx[1] /= n
-        sXX = 0.0
-        sxx = 0.0
-        for k in range(s, s + n):
-            for i in range(3):
-                sXX += (X[k, i] - cX[i]) ** 2
-            sxx += ((xy[k, 0] - x0) - cx[0]) ** 2 + ((xy[k, 1] - y0) - cx[1]) ** 2
-        sX = np.sqrt(3.0) / max(np.sqrt(sXX / n), 1e-300)
-        sx = np.sqrt(2.0) / max(np.sqrt(sxx / n), 1e-300)
-        # A^T A of the rows r_U = [Xh, 0, -x Xh], r_V = [0, Xh, -y Xh] (Xh = [X, 1], normalised) in
-        # its 4 x 4 blocks: [[S, 0, -Sx], [0, S, -Sy], [-Sx, -Sy, Sr]] with S = sum Xh Xh^T,
-        # Sx = sum x Xh Xh^T, Sy = sum y Xh Xh^T, Sr = sum (x^2 + y^2) Xh Xh^T
-        S = np.zeros((4, 4))
-        Sx = np.zeros((4, 4))
-        Sy = np.zeros((4, 4))
-        Sr = np.zeros((4, 4))
-        h = np.empty(4)
-        h[3] = 1.0
-        for k in range(s, s + n):
-            h[0] = (X[k, 0] - cX[0]) * sX
-            h[1] = (X[k, 1] - cX[1]) * sX
-            h[2] = (X[k, 2] - cX[2]) * sX
-            xn0 = ((xy[k, 0] - x0) - cx[0]) * sx
-            xn1 = ((xy[k, 1] - y0) - cx[1]) * sx
-            rr = xn0 * xn0 + xn1 * xn1
-            for i in range(4):
-                for j in range(i, 4):
-                    hh = h[i] * h[j]
-                    S[i, j] += hh
-                    Sx[i, j] += xn0 * hh
-                    Sy[i, j] += xn1 * hh
-                    Sr[i, j] += rr * hh
+        cX = np.empty(3)
+        cx = np.empty(2)
+        S = np.empty((4, 4))
+        Sx = np.empty((4, 4))
+        Sy = np.empty((4, 4))
+        Sr = np.empty((4, 4))
+        sX, sx = _nb_dlt_moments(xy, x0, y0, X, s, n, cX, cx, S, Sx, Sy, Sr)
         AtA = np.zeros((12, 12))
         for i in range(4):
             for j in range(4):
@@ -1830,30 +1918,24 @@ if _numba is not None:
         return True
 
     @_njit
-    def _nb_scaled_solve(N, g, mu1, mu2, x1, x2):  # pragma: no cover - jitted
+    def _nb_scaled_solve(N, g, mu1, mu2, x1, x2, Nm, Nm2, sv):  # pragma: no cover - jitted
         """(Ns + mu I) xs = gs with Jacobi scaling Ns = N / (sc sc^T), gs = g / sc; x = xs / sc,
-        for the two dampings mu1 (the Gauss-Newton step's 1e-15) and mu2 (Levenberg-Marquardt)."""
-        work = np.empty((3, 6, 6))
-        Ns, Nm, Nm2 = work[0], work[1], work[2]
-        sv = np.empty((3, 6))
-        sc, gs, gs2 = sv[0], sv[1], sv[2]
+        for the two dampings mu1 (the Gauss-Newton step's 1e-15) and mu2 (Levenberg-Marquardt).
+        Nm, Nm2 (6, 6) and sv (3, 6) are scratch (overwritten)."""
         for i in range(6):
-            sc[i] = np.sqrt(N[i, i]) if N[i, i] > 0 else 1.0
+            sv[0, i] = np.sqrt(N[i, i]) if N[i, i] > 0 else 1.0
         for i in range(6):
-            gs[i] = g[i] / sc[i]
+            sv[1, i] = g[i] / sv[0, i]
+            sv[2, i] = sv[1, i]
             for j in range(6):
-                Ns[i, j] = N[i, j] / (sc[i] * sc[j])
-        for i in range(6):
-            for j in range(6):
-                Nm[i, j] = Ns[i, j]
-                Nm2[i, j] = Ns[i, j]
+                Nm[i, j] = N[i, j] / (sv[0, i] * sv[0, j])
+                Nm2[i, j] = Nm[i, j]
             Nm[i, i] += mu1
             Nm2[i, i] += mu2
-            gs2[i] = gs[i]
-        ok = _nb_solve6_inplace(Nm, gs, x1) and _nb_solve6_inplace(Nm2, gs2, x2)
+        ok = _nb_solve6_inplace(Nm, sv[1], x1) and _nb_solve6_inplace(Nm2, sv[2], x2)
         for i in range(6):
-            x1[i] /= sc[i]
-            x2[i] /= sc[i]
+            x1[i] /= sv[0, i]
+            x2[i] /= sv[0, i]
         return ok
 
     @_njit
@@ -1930,8 +2012,9 @@ if _numba is not None:
         Nt = np.zeros((6, 6))
         gt = np.zeros(6)
         # the start: cost, in-front check (_check_in_front) and the first linearisation in one pass
-        # the passes' scratch, allocated once per image
+        # the passes' and the solves' scratch, allocated once per image
         Rw, Dw, Ww, Gw = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(17 * _EVAL_BLOCK), np.empty((7, 7))
+        Sm, Sm2, Sv = np.empty((6, 6)), np.empty((6, 6)), np.empty((3, 6))
         cost, behind = _nb_eval_into(p, code, xy, X, w, s, n, fc, x0c, y0c, v, N, g, Rw, Dw, Ww, Gw)
         if behind > 0:
             status[c] = _ST_BEHIND
@@ -1948,7 +2031,7 @@ if _numba is not None:
         for _it in range(max_it):
             # N, g: the linearisation at the accepted p (the trial's pass, when it was accepted)
             it += 1
-            if not _nb_scaled_solve(N, g, 1e-15, mu, dgn, dlm):
+            if not _nb_scaled_solve(N, g, 1e-15, mu, dgn, dlm, Sm, Sm2, Sv):
                 status[c] = _ST_SINGULAR
                 return
             pred = 0.0

@@ -427,3 +427,27 @@ def test_condition_is_exact_at_the_warning_level_and_a_tight_bound_below(log_con
         assert cond == pytest.approx(true, rel=1e-3), (log_cond, cond, true)  # Jacobi vs LAPACK at cond 1e14
     else:  # the bound, or the exact value where the bound reached 1e12 (Jacobi vs LAPACK: 1e-3)
         assert true * (1 - 1e-3) <= cond <= 6.0 * true, (log_cond, cond, true)
+
+
+@pytest.mark.parametrize("n", [3, 17, 100, 1000])
+def test_duplicate_check_finds_exactly_the_repeated_rows(n):
+    # the kernel's hash-table duplicate check against a brute-force comparison of all pairs: rows
+    # that differ but share the hash key (x + pi y + e z) are not duplicates, -0.0 equals 0.0
+    rng = np.random.default_rng(n)
+    X = rng.uniform(-50, 50, (n, 3))
+    if n >= 3:
+        X[1] = [X[0, 0] + np.pi, X[0, 1] - 1.0, X[0, 2]]  # same key as row 0 up to rounding, another point
+    dup, _, _ = RS._nb_check_image(X, 0, n)
+    assert not dup, n
+    for k in range(min(n, 20)):
+        Y = X.copy()
+        i, j = sorted(rng.choice(n, 2, replace=False))
+        Y[j] = Y[i]
+        assert RS._nb_check_image(Y, 0, n)[0], (n, i, j)
+    Z = X.copy()
+    Z[0] = [0.0, 0.0, 0.0]
+    Z[n - 1] = [-0.0, 0.0, -0.0]  # equal under ==, a -0.0 key
+    assert RS._nb_check_image(Z, 0, n)[0], n
+    # only the image's own rows s..s+n count
+    W = np.concatenate([X[:1], X, X[:1]])
+    assert not RS._nb_check_image(W, 1, n)[0], n
