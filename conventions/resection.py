@@ -1202,8 +1202,9 @@ if _numba is not None:
                 for j in range(n):
                     M[col, j], M[piv, j] = M[piv, j], M[col, j]
                 y[col], y[piv] = y[piv], y[col]
+            ipiv = 1.0 / M[col, col]
             for r in range(col + 1, n):
-                fct = M[r, col] / M[col, col]
+                fct = M[r, col] * ipiv
                 if fct != 0.0:
                     for j in range(col, n):
                         M[r, j] -= fct * M[col, j]
@@ -1465,6 +1466,7 @@ if _numba is not None:
             big = max(big, A[i, i])
         tiny = 1e-14 * big if big > 0 else 1e-300
         L = np.zeros((n, n))
+        inv_d = np.empty(n)  # 1 / L[j, j]: the solves multiply (a chain of divisions is slow)
         for j in range(n):
             d = A[j, j]
             for k in range(j):
@@ -1472,11 +1474,12 @@ if _numba is not None:
             if d < tiny:
                 d = tiny
             L[j, j] = np.sqrt(d)
+            inv_d[j] = 1.0 / L[j, j]
             for i in range(j + 1, n):
                 acc = A[i, j]
                 for k in range(j):
                     acc -= L[i, k] * L[j, k]
-                L[i, j] = acc / L[j, j]
+                L[i, j] = acc * inv_d[j]
         v = np.empty(n)
         for i in range(n):
             v[i] = 1.0 + 0.1 * i  # not orthogonal to a null vector of a DLT normal matrix in practice
@@ -1492,12 +1495,12 @@ if _numba is not None:
                 acc = v[i]
                 for k in range(i):
                     acc -= L[i, k] * y[k]
-                y[i] = acc / L[i, i]
+                y[i] = acc * inv_d[i]
             for i in range(n - 1, -1, -1):  # L^T z = y (in place)
                 acc = y[i]
                 for k in range(i + 1, n):
                     acc -= L[k, i] * y[k]
-                y[i] = acc / L[i, i]
+                y[i] = acc * inv_d[i]
             ny = 0.0
             for i in range(n):
                 ny += y[i] * y[i]
@@ -1509,8 +1512,9 @@ if _numba is not None:
                 dot += y[i] * v[i]
             sgn = 1.0 if dot >= 0 else -1.0
             change = 0.0
+            sny = sgn / ny
             for i in range(n):
-                z = sgn * y[i] / ny
+                z = y[i] * sny
                 change = max(change, abs(z - v[i]))
                 v[i] = z
             if change < 1e-15:
