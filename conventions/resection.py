@@ -2347,6 +2347,28 @@ def _reason_text(code: int, info, tol_mm: float, max_iterations: int) -> str:
     return f"not converged: max_iterations = {max_iterations} reached"
 
 
+class _Reasons(Sequence):
+    """The stopping reason of every image (a sequence of strings, as the reference path's tuple),
+    worded on access: a block of thousands of images keeps its codes, not thousands of strings."""
+
+    def __init__(self, codes, info, tol_mm: float, max_iterations: int):
+        self._codes, self._info, self._tol, self._max_it = codes, info, tol_mm, max_iterations
+
+    def __len__(self) -> int:
+        return len(self._codes)
+
+    def __getitem__(self, c):
+        if isinstance(c, slice):
+            return tuple(self[i] for i in range(*c.indices(len(self))))
+        return _reason_text(int(self._codes[c]), self._info[c].tolist(), self._tol, self._max_it)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and len(other) == len(self) and all(a == b for a, b in zip(self, other))
+
+    def __repr__(self) -> str:
+        return repr(tuple(self))
+
+
 def _auto_method(n: int, plan: float) -> str:
     """``start="auto"``'s choice for one image (``_start_params``)."""
     if n >= 6 and plan >= FLAT_RATIO:
@@ -2499,9 +2521,7 @@ def _resect_core_fast(xy, X, cam_idx, C, interior, *, system, start, calibrate, 
         v[rows] = v2[rows]
     elif want is None:
         want = tuple(_M_NAMES[m] for m in I[:, _I_METHOD].tolist())
-    tol_f, max_it = float(tol_mm), int(max_iterations)
-    reasons = tuple(_reason_text(r, inf, tol_f, max_it)
-                    for r, inf in zip(I[:, _I_REASON].tolist(), F[:, _F_INFO:_F_INFO + 3].tolist()))
+    reasons = _Reasons(I[:, _I_REASON].copy(), F[:, _F_INFO:_F_INFO + 3].copy(), float(tol_mm), int(max_iterations))
     if order is None:
         residuals = v
     else:
@@ -2718,7 +2738,7 @@ class BatchResectionResult:
     std: np.ndarray
     iterations: np.ndarray
     converged: np.ndarray
-    reasons: tuple[str, ...]
+    reasons: Sequence[str]
     redundancy: np.ndarray
     residuals: np.ndarray
     parameter_names: tuple[str, ...]

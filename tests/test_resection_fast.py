@@ -262,6 +262,10 @@ def test_compiled_batch_equals_reference(parallel):
         _assert_same(a, b, f"image {k} ({specs[k][0]})", _scale(scenes[k]))
     np.testing.assert_allclose(fast.residuals, ref.residuals, atol=1e-9 * 40.0)  # 1e-9 of f (mm)
     np.testing.assert_array_equal(fast.iterations, ref.iterations)
+    # the reasons, worded on access on the compiled path, read as the reference path's tuple
+    assert len(fast.reasons) == len(ref.reasons) == len(specs)
+    assert [r.split(":")[0] for r in fast.reasons] == [r.split(":")[0] for r in ref.reasons]
+    assert fast.reasons[1:3] == tuple(fast.reasons)[1:3] and fast.reasons == tuple(fast.reasons)
 
 
 def test_fallbacks_to_reference_path():
