@@ -12,10 +12,17 @@ median of the rounds after a warm-up that also excludes numba's compile time):
   ``cv2.solvePnP`` ITERATIVE over the images. Target: >= 10x faster.
 - ``400 images, 12 points each``: the same with few control points per image.
 
-Contenders of the project: ``conventions`` (the default: the compiled path, images one after the
-other), ``conventions.parallel`` (``parallel=True``: shares of the images on one thread per core; batch cases) and
+Contenders of the project: ``conventions`` (the defaults: the compiled path; for the batch cases
+``parallel=True``, shares of the images on one thread per core), ``conventions.serial``
+(``parallel=False``: the images one after the other on the calling thread; batch cases) and
 ``conventions.numpy`` (``backend="numpy"``: the NumPy reference path, the "before" of the compiled
 path). Every contender's own solution is compared with OpenCV's (the accuracy columns).
+
+Timing: each round runs every contender for at least 0.2 s (``loops`` calls; the per-call mean is
+the round's value), rounds interleaved, median of 9 rounds. Looping matters for the threaded
+contender on this virtual machine: after a stretch of single-threaded work (the OpenCV loop) the
+idle second vCPU takes milliseconds to be scheduled again, a cost the first call of a round pays
+and a steady stream of calls does not.
 
 Scenes: ``conventions.validation.resection.make_scene`` (nadir and 45-degree oblique images with
 UTM-sized coordinates, 0.5 px noise; OpenCV gets the coordinates offset by an explicit local
@@ -46,16 +53,18 @@ NOTES = (
     "The compiled path runs the reference path's algorithm (same start, steps, damping, convergence rule, "
     "covariance), so the iteration counts and the solutions are the same to rounding "
     "(tests/test_resection_fast.py); the accuracy columns are the same for every project contender.",
-    "Why the block target is not met: per image of 100 points the compiled kernel spends about 31 us on one "
-    "core (checks 2 us, the DLT start 4 us, 4-5 passes over the points (the start and each trial step) at "
-    "about 3.3 us each, the small solves, the covariance and the rotation conversions the rest); OpenCV's "
-    "ITERATIVE takes about 130 us per image, so one core gives 3-4x. 10x would need fewer passes (a weaker "
-    "or different convergence rule than the reference path's, not done), SIMD across points, or idle cores.",
-    "parallel=True (contiguous shares of the images on one Python thread per core, the compiled kernel "
-    "releasing the GIL) gave no speed-up here: the machine's 2 cores are shared with other agents' processes "
-    "(load average above), so the second thread waits for a busy core. (A numba prange kernel with the OpenMP "
-    "layer, tried first, was 2x slower than serial under the same load.) Parallel is therefore opt-in and its "
-    "speed-up on idle cores is not measured here.",
+    "Per image of 100 points the kernel spends about 17 us on one core (was 31 us): each pass over the "
+    "points forms the normal equations as the Gram matrix of weighted Jacobian rows in SIMD lanes, the "
+    "DLT moments and the duplicate check (a hash table, no sort) are vectorised or O(n), the rotations "
+    "and their derivatives are computed in registers, and the condition number comes from a Frobenius "
+    "bound (eigenvalues only where the bound reaches the 1e12 warning level). perf on the 12-point case "
+    "puts about half of the remaining compiled time in numba's reference counting (NRT_incref/decref) "
+    "of the small arrays the per-image helpers pass around; that is the next thing to remove.",
+    "parallel=True (the default for batches from 4000 observations): contiguous shares of the images on "
+    "a persistent pool of one Python thread per core, the compiled kernel releasing the GIL. On this "
+    "2-core virtual machine it gives about 1.5x over one thread when the calls come in a stream; a "
+    "single call after idle time pays for the second vCPU being scheduled again (see the timing note in "
+    "the module docstring).",
 )
 
 
@@ -151,10 +160,10 @@ def run(config: dict) -> list[dict]:
         inputs = [_cv_inputs(s) for s in scenes]
 
         fns = {"conventions": lambda: resect_batch(xy, X, cam, interior),
-               "conventions.parallel": lambda: resect_batch(xy, X, cam, interior, parallel=True),
+               "conventions.serial": lambda: resect_batch(xy, X, cam, interior, parallel=False),
                "conventions.numpy": lambda: resect_batch(xy, X, cam, interior, backend="numpy"),
                "opencv-iterative": lambda: [_cv_pose(cv2, i) for i in inputs]}
-        times = _time_interleaved(fns, repeat=repeat, warmup=2, min_time=0.0)
+        times = _time_interleaved(fns, repeat=repeat, warmup=2, min_time=0.0 if quick else 0.2)
         cvr = fns["opencv-iterative"]()
         cv_ext = [_from_cv(s, *cvr[k]) for k, s in enumerate(scenes)]
         rms_cv = [_rms_px(s, e) for s, e in zip(scenes, cv_ext)]
@@ -184,9 +193,9 @@ def _markdown(doc: dict) -> str:
              "(2 cores shared with other agents' work)", "",
              "Medians of repeated runs after warm-up (numba's compile time excluded by the warm-up); all "
              "contenders of a case on identical inputs in the same run, timed in interleaved rounds. "
-             "`conventions` is the default (compiled, serial); `conventions.parallel` the same with "
-             "`parallel=True`; `conventions.numpy` the NumPy reference path (the implementation before the "
-             "compiled path). Accuracy: each contender's solution against OpenCV's (mm; in our standard "
+             "`conventions` is the default (compiled; batches on one thread per core); `conventions.serial` "
+             "the same with `parallel=False`; `conventions.numpy` the NumPy reference path (the implementation "
+             "before the compiled path). Each round runs a contender for >= 0.2 s and takes the mean per call. Accuracy: each contender's solution against OpenCV's (mm; in our standard "
              "deviations) and the RMS reprojection of both (px).", "",
              "| case | contender | median | IQR | speed-up vs OpenCV | accuracy |", "|---|---|---|---|---|---|"]
     by_case: dict[str, dict] = {}
@@ -226,10 +235,9 @@ def main(argv: list[str] | None = None) -> int:
         target = 1.0 if case.startswith("single") else 10.0
         verdict.append(f"{case}: conventions is {ratio:.2f}x the speed of OpenCV (target >= {target:g}x): "
                        + ("MET" if ratio >= target else "NOT MET"))
-        if "conventions.parallel" in d:
-            rp = d["opencv-iterative"]["median_s"] / d["conventions.parallel"]["median_s"]
-            verdict.append(f"{case}: with parallel=True {rp:.2f}x (target >= {target:g}x): "
-                           + ("MET" if rp >= target else "NOT MET"))
+        if "conventions.serial" in d:
+            rp = d["opencv-iterative"]["median_s"] / d["conventions.serial"]["median_s"]
+            verdict.append(f"{case}: on one thread (parallel=False) {rp:.2f}x (informational)")
     doc = {"command": COMMAND + (" --quick" if quick else ""), "date": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
            "machine": machine_info(), "versions": library_versions(), "load_before": load_before,
            "load_after": load_after, "rows": rows, "verdict": verdict, "notes": list(NOTES)}

@@ -2280,10 +2280,11 @@ def _check_in_front(params, system, f, x0, y0, X, xy, w, cam, starts, counts, me
         )
 
 
-#: With ``parallel=True``, the observations from which :func:`resect_batch` splits the images into
-#: one contiguous share per CPU core and runs the shares on Python threads (the compiled kernel
-#: releases the GIL: ``nogil=True``); below it the images run on the calling thread. Parallel is
-#: opt-in: on a machine whose cores are busy with other work the threads only contend
+#: With ``parallel=True`` (the default), the observations from which :func:`resect_batch` splits the
+#: images into one contiguous share per usable CPU core and runs the shares on Python threads (the
+#: compiled kernel releases the GIL: ``nogil=True``); below it, or with ``parallel=False``, the
+#: images run on the calling thread. Pass ``parallel=False`` when the caller already keeps every
+#: core busy (its own thread or process pool): the shares would only contend there
 #: (reports/resection_bench.md measures both).
 PARALLEL_MIN_OBSERVATIONS = 4000
 
@@ -2292,17 +2293,22 @@ _POOL: list = []
 _POOL_LOCK = threading.Lock()
 
 
+def _usable_cores() -> int:
+    import os
+
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
 def _thread_pool():
     """The worker threads of ``parallel=True`` (one per usable core), created once and kept: a
     fresh pool per call starts threads whose malloc arenas are cold, and the kernel's small
     allocations then page-fault (measured: 8-12 ms instead of 7-8 ms per 400-image call)."""
     with _POOL_LOCK:
         if not _POOL:
-            import os
             from concurrent.futures import ThreadPoolExecutor
 
-            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-            _POOL.append((ThreadPoolExecutor(max(1, cores), thread_name_prefix="conventions-resect"), max(1, cores)))
+            cores = _usable_cores()
+            _POOL.append((ThreadPoolExecutor(cores, thread_name_prefix="conventions-resect"), cores))
         return _POOL[0]
 
 
@@ -2487,7 +2493,8 @@ def _resect_core_fast(xy, X, cam_idx, C, interior, *, system, start, calibrate, 
             params0 = np.concatenate([Xs0, _rot.get(lsq_system).from_matrix(R0, **kw)], axis=1)
         except ValueError:
             return None
-    solver = _solve_threads if (parallel and C > 1 and K >= PARALLEL_MIN_OBSERVATIONS) else _nb_solve_serial
+    threads = parallel and C > 1 and K >= PARALLEL_MIN_OBSERVATIONS and _usable_cores() > 1
+    solver = _solve_threads if threads else _nb_solve_serial
     args = (f_arr, x0_arr, y0_arr, code, out_code)
     F, I, v, origin = solver(xy_s, X_s, w, starts, counts, *args, method, params0, origin, have_origin,
                              int(max_iterations), float(tol_mm))
@@ -2607,7 +2614,7 @@ def resect_batch(
     max_iterations: int = 50,
     tol_mm: float = 1e-10,
     backend: str = "numba",
-    parallel: bool = False,
+    parallel: bool = True,
 ) -> "BatchResectionResult":
     """Resect many images at once (vectorised across images).
 
@@ -2627,9 +2634,10 @@ def resect_batch(
         of the Gauss-Newton step, mm).
     backend : ``"numba"`` (default; every image's iterations in one compiled call) or ``"numpy"``
         (the reference path); the same results to rounding.
-    parallel : with the numba backend, run shares of the images on one thread per core from
-        :data:`PARALLEL_MIN_OBSERVATIONS` observations (the compiled kernel releases the GIL);
-        worth it only on otherwise idle cores.
+    parallel : with the numba backend (default True), run shares of the images on one thread per
+        usable core from :data:`PARALLEL_MIN_OBSERVATIONS` observations (the compiled kernel
+        releases the GIL); the results are the same either way. False keeps the call on the
+        calling thread (for callers that already keep every core busy).
 
     Returns a :class:`BatchResectionResult`: arrays over the images (``positions``,
     ``rotations``, ``covariance``, ``sigma0``, ``converged``...) and, on indexing or iteration, one
