@@ -1333,11 +1333,11 @@ if _numba is not None:
     @_njit
     def _nb_eval(p, code, xy, X, w, s, n, f, x0, y0, v, N, g):  # pragma: no cover - jitted
         """:func:`_nb_eval_into` with fresh scratch arrays."""
-        return _nb_eval_into(p, code, xy, X, w, s, n, f, x0, y0, v, N, g, np.empty((3, 3)), np.empty((3, 3, 3)),
-                             np.empty(17 * _EVAL_BLOCK), np.empty((7, 7)))
+        return _nb_eval_into(p, code, xy.reshape(-1), X.reshape(-1), w.reshape(-1), s, n, f, x0, y0, v.reshape(-1),
+                             N, g, np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(17 * _EVAL_BLOCK), np.empty((7, 7)))
 
     @_njit
-    def _nb_eval_into(p, code, xy, X, w, s, n, f, x0, y0, v, N, g, R, D, W, G):  # pragma: no cover - jitted
+    def _nb_eval_into(p, code, xyf, Xf, wf, s, n, f, x0, y0, vf, N, g, R, D, W, G):  # pragma: no cover - jitted
         """One pass over an image's points at ``p``: residuals ``v`` (observed - computed; NaN for
         points behind), the weighted cost, the number of points behind the camera (lambda >= 0),
         and the normal equations ``N = J^T W J`` (6, 6), ``g = J^T W v`` of the matrix-model
@@ -1382,10 +1382,9 @@ if _numba is not None:
             for j in range(7):
                 G[i, j] = 0.0
         behind = 0
-        # flat views with unsigned indices (constant strides 3 and 2, no wraparound: affine
-        # accesses whose bounds LLVM can check, so it vectorises the loop; a signed*unsigned
-        # product would be a float index in numba and defeat that)
-        Xf, xyf, wf, vf = X.reshape(-1), xy.reshape(-1), w.reshape(-1), v.reshape(-1)
+        # xyf, Xf, wf, vf: the (K, 2), (K, 3) point arrays as flat views, read with unsigned indices
+        # (constant strides 3 and 2, no wraparound: affine accesses whose bounds LLVM can check, so
+        # it vectorises the loop; a signed*unsigned product would be a float index in numba)
         u1, u2, u3 = _uintp(1), _uintp(2), _uintp(3)
         for b0 in range(0, n, _EVAL_BLOCK):
             m = _uintp(min(_EVAL_BLOCK, n - b0))
@@ -2019,7 +2018,8 @@ if _numba is not None:
         # the passes' and the solves' scratch, allocated once per image
         Rw, Dw, Ww, Gw = np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(17 * _EVAL_BLOCK), np.empty((7, 7))
         Sm, Sm2, Sv = np.empty((6, 6)), np.empty((6, 6)), np.empty((3, 6))
-        cost, behind = _nb_eval_into(p, code, xy, X, w, s, n, fc, x0c, y0c, v, N, g, Rw, Dw, Ww, Gw)
+        xyf, Xf, wf, vf = xy.reshape(-1), X.reshape(-1), w.reshape(-1), v.reshape(-1)  # flat views, once
+        cost, behind = _nb_eval_into(p, code, xyf, Xf, wf, s, n, fc, x0c, y0c, vf, N, g, Rw, Dw, Ww, Gw)
         if behind > 0:
             status[c] = _ST_BEHIND
             I[c, _I_BEHIND] = behind
@@ -2060,7 +2060,8 @@ if _numba is not None:
             if small:
                 cost_t, behind_t = _nb_cost(trial, code, xy, X, w, s, n, fc, x0c, y0c, v)
             else:
-                cost_t, behind_t = _nb_eval_into(trial, code, xy, X, w, s, n, fc, x0c, y0c, v, Nt, gt, Rw, Dw, Ww, Gw)
+                cost_t, behind_t = _nb_eval_into(trial, code, xyf, Xf, wf, s, n, fc, x0c, y0c, vf, Nt, gt, Rw, Dw,
+                                                 Ww, Gw)
             if behind_t > 0 or not np.isfinite(cost_t):
                 cost_t = np.inf
             accept = (cost_t < cost) or (small and (cost_t <= cost * (1 + 1e-12) + 1e-30))
