@@ -796,6 +796,7 @@ def _rot_code(system) -> int | None:
 
 if _numba is not None:
     _njit = _numba.njit(cache=True, nogil=True, boundscheck=False)
+    _njit_inline = _numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
     from numba import uintp as _uintp
 
     @_njit
@@ -1185,7 +1186,7 @@ if _numba is not None:
                             out[r, j] -= fct * out[col, j]
         return True
 
-    @_njit
+    @_njit_inline
     def _nb_solve6_inplace(M, y, x):  # pragma: no cover - jitted
         """:func:`_nb_solve6` overwriting ``M`` and ``y``."""
         n = y.shape[0]
@@ -1336,7 +1337,7 @@ if _numba is not None:
         return _nb_eval_into(p, code, xy.reshape(-1), X.reshape(-1), w.reshape(-1), s, n, f, x0, y0, v.reshape(-1),
                              N, g, np.empty((3, 3)), np.empty((3, 3, 3)), np.empty(17 * _EVAL_BLOCK), np.empty((7, 7)))
 
-    @_njit
+    @_njit_inline
     def _nb_eval_into(p, code, xyf, Xf, wf, s, n, f, x0, y0, vf, N, g, R, D, W, G):  # pragma: no cover - jitted
         """One pass over an image's points at ``p``: residuals ``v`` (observed - computed; NaN for
         points behind), the weighted cost, the number of points behind the camera (lambda >= 0),
@@ -1920,7 +1921,7 @@ if _numba is not None:
             out_p[3 + i] = rot[i]
         return True
 
-    @_njit
+    @_njit_inline
     def _nb_scaled_solve(N, g, mu1, mu2, x1, x2, Nm, Nm2, sv):  # pragma: no cover - jitted
         """(Ns + mu I) xs = gs with Jacobi scaling Ns = N / (sc sc^T), gs = g / sc; x = xs / sc,
         for the two dampings mu1 (the Gauss-Newton step's 1e-15) and mu2 (Levenberg-Marquardt).
