@@ -74,7 +74,11 @@ def _as_float_array(x, name: str, trailing: tuple[int, ...]) -> np.ndarray:
     if a.ndim < len(trailing) or a.shape[a.ndim - len(trailing):] != trailing:
         want = "(..., " + ", ".join(str(t) for t in trailing) + ")"
         raise ValueError(f"{name} must have shape {want}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    # a sum of finite values is finite unless it overflows; only then (or for a NaN / inf) is
+    # the element-wise test needed (it allocates a mask: ~3x the time of the sum on large arrays)
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.sum(a)
+    if not np.isfinite(total) and not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ValueError(f"{name} contains a non-finite value {float(a[tuple(bad)])!r} at index {tuple(int(i) for i in bad)}")
     return a
