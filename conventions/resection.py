@@ -2302,7 +2302,8 @@ def _usable_cores() -> int:
 
 
 def _thread_pool():
-    """The worker threads of ``parallel=True`` (one per usable core), created once and kept: a
+    """The worker threads of ``parallel=True`` (one per usable core; the calling thread takes a share
+    too, so one of them idles), created once and kept: a
     fresh pool per call starts threads whose malloc arenas are cold, and the kernel's small
     allocations then page-fault (measured: 8-12 ms instead of 7-8 ms per 400-image call)."""
     with _POOL_LOCK:
@@ -2326,13 +2327,18 @@ def _solve_threads(xy_s, X_s, w, starts, counts, f_arr, x0_arr, y0_arr, code, ou
     cuts = np.linspace(0, C, T + 1).astype(np.int64)
 
     def share(a, b):
+        # copies, not views: the compiled code's reference counting of an array it reads writes to
+        # that array's (atomic) counter, and threads sharing one counter stall on its cache line
         lo, hi = int(starts[a]), int(starts[b - 1] + counts[b - 1])
-        return _nb_solve_serial(xy_s[lo:hi], X_s[lo:hi], w[lo:hi], starts[a:b] - lo, counts[a:b], f_arr[a:b],
-                                x0_arr[a:b], y0_arr[a:b], code, out_code, method[a:b], params0[a:b], origin, True,
-                                max_it, tol)
+        return _nb_solve_serial(xy_s[lo:hi].copy(), X_s[lo:hi], w[lo:hi].copy(), starts[a:b] - lo,
+                                counts[a:b].copy(), f_arr[a:b].copy(), x0_arr[a:b].copy(), y0_arr[a:b].copy(), code,
+                                out_code, method[a:b].copy(), params0[a:b].copy(), origin.copy(), True, max_it, tol)
 
-    parts = list(pool.map(lambda ab: share(*ab), [(int(cuts[t]), int(cuts[t + 1])) for t in range(T)
-                                                  if cuts[t + 1] > cuts[t]]))
+    bounds = [(int(cuts[t]), int(cuts[t + 1])) for t in range(T) if cuts[t + 1] > cuts[t]]
+    # the calling thread solves the first share itself (it is running already: only the other
+    # shares wait for a pool thread to wake), then collects the others in order
+    futures = [pool.submit(share, a, b) for a, b in bounds[1:]]
+    parts = [share(*bounds[0])] + [fut.result() for fut in futures]
     F = np.concatenate([p[0] for p in parts])
     I = np.concatenate([p[1] for p in parts])
     v = np.concatenate([p[2] for p in parts])
