@@ -53,13 +53,14 @@ NOTES = (
     "The compiled path runs the reference path's algorithm (same start, steps, damping, convergence rule, "
     "covariance), so the iteration counts and the solutions are the same to rounding "
     "(tests/test_resection_fast.py); the accuracy columns are the same for every project contender.",
-    "Per image of 100 points the kernel spends about 17 us on one core (was 31 us): each pass over the "
-    "points forms the normal equations as the Gram matrix of weighted Jacobian rows in SIMD lanes, the "
-    "DLT moments and the duplicate check (a hash table, no sort) are vectorised or O(n), the rotations "
-    "and their derivatives are computed in registers, and the condition number comes from a Frobenius "
-    "bound (eigenvalues only where the bound reaches the 1e12 warning level). perf on the 12-point case "
-    "puts about half of the remaining compiled time in numba's reference counting (NRT_incref/decref) "
-    "of the small arrays the per-image helpers pass around; that is the next thing to remove.",
+    "Per image of 100 points the compiled path takes about 15 us on one core (was 31 us; the serial row "
+    "above, Python included): each pass over the points forms the normal equations as the Gram matrix "
+    "of weighted Jacobian rows in SIMD lanes, the DLT moments and the duplicate check (a hash table, no "
+    "sort) are vectorised or O(n), the rotations and their derivatives are computed in registers, the "
+    "per-pass helpers are inlined, and the condition number comes from a Frobenius bound (eigenvalues "
+    "only where the bound reaches the 1e12 warning level). perf (100-point images) still puts about 30 % "
+    "of the compiled time in numba's reference counting (NRT_incref/decref) of the small arrays the "
+    "per-image helpers pass around: the next thing to remove for a faster single thread.",
     "parallel=True (the default for batches from 4000 observations): contiguous shares of the images on "
     "a persistent pool of one Python thread per core, the compiled kernel releasing the GIL. On this "
     "2-core virtual machine it gives about 1.5x over one thread when the calls come in a stream; a "
