@@ -62,10 +62,10 @@ NOTES = (
     "of the compiled time in numba's reference counting (NRT_incref/decref) of the small arrays the "
     "per-image helpers pass around: the next thing to remove for a faster single thread.",
     "parallel=True (the default for batches from 4000 observations): contiguous shares of the images on "
-    "a persistent pool of one Python thread per core, the compiled kernel releasing the GIL. On this "
-    "2-core virtual machine it gives about 1.5x over one thread when the calls come in a stream; a "
-    "single call after idle time pays for the second vCPU being scheduled again (see the timing note in "
-    "the module docstring).",
+    "a persistent pool of one Python thread per core (the calling thread takes the first share), the "
+    "compiled kernel releasing the GIL. On this 2-core virtual machine it gave 1.1x to 1.6x over one "
+    "thread across this session's runs: the gain depends on the host scheduling the second vCPU "
+    "promptly, which it does not always do (see the timing note in the module docstring).",
 )
 
 
