@@ -175,18 +175,65 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
 #: first (a short loop that keeps many cache misses in flight), then used from L2
 _CHUNK = 4096
 
-#: observations per sub-block: a run of observations of one camera, at most this long, is
-#: evaluated column-wise into small scratch rows (loops LLVM vectorises across observations),
-#: then written out row by row with vector stores
-_SUB = 128
-
 if _numba is not None:
-    from numba import uintp as _uintp
-
-    from ._vector_stores import store2, store2_stream, store4, store4_stream, store_fence
+    from ._simd import v4load, v4mask_not_negative, v4store_block, v4store_block_stream
+    from ._vector_stores import store_fence
 
     # bound per compiled variant by _kernel_variant; these module-level values are the serial ones
-    _STREAM, _put2, _put4 = False, store2, store4
+    _STREAM, _block = False, v4store_block
+
+    @_numba.njit(inline="always")
+    def _rotation_block(T, c, b):  # pragma: no cover - jitted
+        """The 9 entries of one K dR^T/dtheta_q block of camera c's table row (from column b)."""
+        return (T[c, b], T[c, b + 1], T[c, b + 2], T[c, b + 3], T[c, b + 4], T[c, b + 5],
+                T[c, b + 6], T[c, b + 7], T[c, b + 8])
+
+    @_numba.njit(inline="always")
+    def _rotation_columns(N, d1, d2, d3, xr, yr, inv):  # pragma: no cover - jitted
+        """eq 9 x eqs 11-13 for one rotation parameter: D_r = (K dR^T)[r, :] . (X - Xs), then
+        ((D_0 - x D_2) / lambda, (D_1 - y D_2) / lambda); scalars or f64x4 lanes alike."""
+        D0 = N[0] * d1 + N[1] * d2 + N[2] * d3
+        D1 = N[3] * d1 + N[4] * d2 + N[5] * d3
+        D2 = N[6] * d1 + N[7] * d2 + N[8] * d3
+        return (D0 - xr * D2) * inv, (D1 - yr * D2) * inv
+
+    @_numba.njit(inline="always")
+    def _projection(Mc, d1, d2, d3):  # pragma: no cover - jitted
+        """eq 5 and eq 14 from K R^T (``Mc``, row-major) and X - Xs: lambda, 1/lambda, reduced
+        x and y, and B's six entries (m_ri - xy_r m_3i) / lambda; scalars or f64x4 lanes alike."""
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = Mc
+        U = m0 * d1 + m1 * d2 + m2 * d3
+        V = m3 * d1 + m4 * d2 + m5 * d3
+        L = m6 * d1 + m7 * d2 + m8 * d3
+        inv = 1.0 / L
+        xr = U * inv
+        yr = V * inv
+        return (L, inv, xr, yr, (m0 - xr * m6) * inv, (m1 - xr * m7) * inv, (m2 - xr * m8) * inv,
+                (m3 - yr * m6) * inv, (m4 - yr * m7) * inv, (m5 - yr * m8) * inv)
+
+    @_numba.njit(inline="always")
+    def _scalar_run(T, p, c, G, s, k0, k1, xy, A, B, bad, ch):  # pragma: no cover - jitted
+        """Observations k0..k1-1 of camera c, one at a time (the scalar form of the kernel's
+        arithmetic; G holds the chunk's gathered points, chunk start s)."""
+        P = 3 + p
+        o = 9 + 9 * p
+        Mc = _rotation_block(T, c, 0)
+        for k in range(k0, k1):
+            t = k - s
+            d1 = G[t] - T[c, o]
+            d2 = G[_CHUNK + t] - T[c, o + 1]
+            d3 = G[2 * _CHUNK + t] - T[c, o + 2]
+            L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
+            if not L < 0.0 and bad[ch] < 0:
+                bad[ch] = k
+            xy[k, 0] = xr + T[c, o + 3]
+            xy[k, 1] = yr + T[c, o + 4]
+            B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], B[k, 5] = b0, b1, b2, b3, b4, b5
+            A[k, 0], A[k, 1], A[k, 2] = -b0, -b1, -b2
+            A[k, P], A[k, P + 1], A[k, P + 2] = -b3, -b4, -b5
+            for q in range(p):
+                A[k, 3 + q], A[k, P + 3 + q] = _rotation_columns(
+                    _rotation_block(T, c, 9 + 9 * q), d1, d2, d3, xr, yr, inv)
 
     def _observation_blocks_kernel(T, p, X, cam_idx, pt_idx, xy, A, B):  # pragma: no cover - jitted
         """Fused eq 9 x eqs 10-13 and eq 14, the arithmetic of :func:`_observation_blocks_numpy`.
@@ -199,13 +246,16 @@ if _numba is not None:
         here, in the pass that reads them, rather than by separate reductions before the call).
         Parallel over chunks of ``_CHUNK`` observations (numba threads; ``numba.set_num_threads``).
 
-        Per chunk: (1) gather the object points (a short loop that keeps many cache misses in
-        flight); (2) per run of one camera (at most ``_SUB`` observations), the camera's
-        constants are hoisted and each quantity is computed for the whole run into scratch rows
-        (column-wise loops over unsigned indices with constant row offsets, which LLVM turns
-        into SIMD code); (3) the rows are written out observation by observation with 2- and
-        4-wide vector stores (:mod:`._vector_stores`), non-temporal in the ``_STREAM`` variant.
-        The arithmetic, operation by operation, is that of the scalar form (bit-identical).
+        Per chunk: (1) gather the object points into X, Y, Z rows (a short loop that keeps many
+        cache misses in flight); (2) per run of observations of one camera, the camera's
+        constants are hoisted and four observations at a time, from a multiple of four on, are
+        evaluated in registers (:mod:`._simd`: no intermediate goes through memory, so the
+        arithmetic overlaps the draining of the stores), transposed and written row after row
+        in address order (``_block``: with outputs starting on a cache line, each group
+        writes whole lines), non-temporal in the ``_STREAM`` variant. The observations of a run
+        before its first and after its last group, and every observation of a system with
+        other than 3 or 4 parameters, take the scalar form (:func:`_scalar_run`). Both forms
+        evaluate the same expressions (:func:`_projection`, :func:`_rotation_columns`).
         """
         K = cam_idx.shape[0]
         nC = T.shape[0]
@@ -218,11 +268,7 @@ if _numba is not None:
         for ch in _numba.prange(nch):
             s = ch * _CHUNK
             e = min(s + _CHUNK, K)
-            G = np.empty((_CHUNK, 3))
-            # scratch rows: 0-2 X - Xs, 3 x, 4 y, 5 1/lambda, 6-7 xy, 8-13 B; WX/WY rotation columns
-            W = np.empty(14 * _SUB)
-            WX = np.empty(max(p, 1) * _SUB)
-            WY = np.empty(max(p, 1) * _SUB)
+            G = np.empty(3 * _CHUNK)  # X, Y, Z rows of the chunk's object points
             for k in range(s, e):
                 j = pt_idx[k]
                 c = cam_idx[k]
@@ -230,99 +276,53 @@ if _numba is not None:
                     if bad_index[ch] < 0:
                         bad_index[ch] = k
                     j = 0
-                G[k - s, 0] = X[j, 0]
-                G[k - s, 1] = X[j, 1]
-                G[k - s, 2] = X[j, 2]
+                G[k - s] = X[j, 0]
+                G[_CHUNK + k - s] = X[j, 1]
+                G[2 * _CHUNK + k - s] = X[j, 2]
             if bad_index[ch] >= 0:
                 continue
             a = s
             while a < e:
                 c = cam_idx[a]
                 r = a + 1
-                rmax = min(a + _SUB, e)
-                while r < rmax and cam_idx[r] == c:
+                while r < e and cam_idx[r] == c:
                     r += 1
-                n = _uintp(r - a)
-                g0 = _uintp(a - s)
-                m0, m1, m2 = T[c, 0], T[c, 1], T[c, 2]
-                m3, m4, m5 = T[c, 3], T[c, 4], T[c, 5]
-                m6, m7, m8 = T[c, 6], T[c, 7], T[c, 8]
-                X0, X1, X2 = T[c, o], T[c, o + 1], T[c, o + 2]
-                px, py = T[c, o + 3], T[c, o + 4]
-                nbad = 0
-                for i in range(n):
-                    d1 = G[g0 + i, _uintp(0)] - X0
-                    d2 = G[g0 + i, _uintp(1)] - X1
-                    d3 = G[g0 + i, _uintp(2)] - X2
-                    U = m0 * d1 + m1 * d2 + m2 * d3
-                    V = m3 * d1 + m4 * d2 + m5 * d3
-                    L = m6 * d1 + m7 * d2 + m8 * d3
-                    nbad += 0 if L < 0.0 else 1
-                    inv = 1.0 / L
-                    xr = U * inv
-                    yr = V * inv
-                    W[i] = d1
-                    W[_SUB + i] = d2
-                    W[2 * _SUB + i] = d3
-                    W[3 * _SUB + i] = xr
-                    W[4 * _SUB + i] = yr
-                    W[5 * _SUB + i] = inv
-                    W[6 * _SUB + i] = xr + px
-                    W[7 * _SUB + i] = yr + py
-                    # eq 14: (m_ri - xy_r m_3i) / lambda; eq 10: the position columns are -B
-                    W[8 * _SUB + i] = (m0 - xr * m6) * inv
-                    W[9 * _SUB + i] = (m1 - xr * m7) * inv
-                    W[10 * _SUB + i] = (m2 - xr * m8) * inv
-                    W[11 * _SUB + i] = (m3 - yr * m6) * inv
-                    W[12 * _SUB + i] = (m4 - yr * m7) * inv
-                    W[13 * _SUB + i] = (m5 - yr * m8) * inv
-                # eq 9 x eqs 11-13: D_r = (K dR^T)[r, :, q] . (X - Xs)
-                for q in range(p):
-                    b = 9 + 9 * q
-                    n0, n1, n2 = T[c, b], T[c, b + 1], T[c, b + 2]
-                    n3, n4, n5 = T[c, b + 3], T[c, b + 4], T[c, b + 5]
-                    n6, n7, n8 = T[c, b + 6], T[c, b + 7], T[c, b + 8]
-                    rq = _uintp(q) * _SUB
-                    for i in range(n):
-                        d1 = W[i]
-                        d2 = W[_SUB + i]
-                        d3 = W[2 * _SUB + i]
-                        D0 = n0 * d1 + n1 * d2 + n2 * d3
-                        D1 = n3 * d1 + n4 * d2 + n5 * d3
-                        D2 = n6 * d1 + n7 * d2 + n8 * d3
-                        WX[rq + i] = (D0 - W[3 * _SUB + i] * D2) * W[5 * _SUB + i]
-                        WY[rq + i] = (D1 - W[4 * _SUB + i] * D2) * W[5 * _SUB + i]
-                for i in range(n):
-                    k = a + i
-                    b0, b1, b2 = W[8 * _SUB + i], W[9 * _SUB + i], W[10 * _SUB + i]
-                    b3, b4, b5 = W[11 * _SUB + i], W[12 * _SUB + i], W[13 * _SUB + i]
-                    _put2(xy, k, 0, W[6 * _SUB + i], W[7 * _SUB + i])
-                    _put4(B, k, 0, b0, b1, b2, b3)
-                    _put2(B, k, 4, b4, b5)
-                    if p == 3:  # A row: -bx (3), x rotation (3), -by (3), y rotation (3)
-                        _put4(A, k, 0, -b0, -b1, -b2, WX[i])
-                        _put4(A, k, 4, WX[_SUB + i], WX[2 * _SUB + i], -b3, -b4)
-                        _put4(A, k, 8, -b5, WY[i], WY[_SUB + i], WY[2 * _SUB + i])
-                    elif p == 4:
-                        _put4(A, k, 0, -b0, -b1, -b2, WX[i])
-                        _put4(A, k, 4, WX[_SUB + i], WX[2 * _SUB + i], WX[3 * _SUB + i], -b3)
-                        _put4(A, k, 8, -b4, -b5, WY[i], WY[_SUB + i])
-                        _put2(A, k, 12, WY[2 * _SUB + i], WY[3 * _SUB + i])
-                    else:
-                        A[k, 0] = -b0
-                        A[k, 1] = -b1
-                        A[k, 2] = -b2
-                        A[k, P] = -b3
-                        A[k, P + 1] = -b4
-                        A[k, P + 2] = -b5
-                        for q in range(p):
-                            A[k, 3 + q] = WX[q * _SUB + i]
-                            A[k, P + 3 + q] = WY[q * _SUB + i]
-                if nbad > 0 and bad[ch] < 0:
-                    for i in range(n):
-                        if not (m6 * W[i] + m7 * W[_SUB + i] + m8 * W[2 * _SUB + i] < 0.0):
-                            bad[ch] = a + i
-                            break
+                i = a
+                if p == 3 or p == 4:
+                    Mc = _rotation_block(T, c, 0)
+                    N0 = _rotation_block(T, c, 9)
+                    N1 = _rotation_block(T, c, 18)
+                    N2 = _rotation_block(T, c, 27)
+                    N3 = _rotation_block(T, c, 9 + 9 * (p - 1))  # p = 3: N2 again, unused
+                    X0, X1, X2 = T[c, o], T[c, o + 1], T[c, o + 2]
+                    px, py = T[c, o + 3], T[c, o + 4]
+                    i = min((a + 3) & ~3, r)  # groups start at multiples of 4 (cache-line aligned rows)
+                    _scalar_run(T, p, c, G, s, a, i, xy, A, B, bad, ch)
+                    while i + 4 <= r:
+                        t = i - s
+                        d1 = v4load(G, t) - X0
+                        d2 = v4load(G, _CHUNK + t) - X1
+                        d3 = v4load(G, 2 * _CHUNK + t) - X2
+                        L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
+                        nonneg = v4mask_not_negative(L)
+                        if nonneg != 0 and bad[ch] < 0:
+                            lane = 0
+                            while not (nonneg >> lane) & 1:
+                                lane += 1
+                            bad[ch] = i + lane
+                        x0_, y0_ = _rotation_columns(N0, d1, d2, d3, xr, yr, inv)
+                        x1_, y1_ = _rotation_columns(N1, d1, d2, d3, xr, yr, inv)
+                        x2_, y2_ = _rotation_columns(N2, d1, d2, d3, xr, yr, inv)
+                        # each output's rows of the four observations in address order
+                        _block(xy, i, (xr + px, yr + py))
+                        _block(B, i, (b0, b1, b2, b3, b4, b5))
+                        if p == 3:  # A rows: -b_x (3), x rotation (p), -b_y (3), y rotation (p)
+                            _block(A, i, (-b0, -b1, -b2, x0_, x1_, x2_, -b3, -b4, -b5, y0_, y1_, y2_))
+                        else:
+                            x3_, y3_ = _rotation_columns(N3, d1, d2, d3, xr, yr, inv)
+                            _block(A, i, (-b0, -b1, -b2, x0_, x1_, x2_, x3_, -b3, -b4, -b5, y0_, y1_, y2_, y3_))
+                        i += 4
+                _scalar_run(T, p, c, G, s, i, r, xy, A, B, bad, ch)
                 a = r
             if _STREAM:
                 store_fence()
@@ -333,8 +333,7 @@ if _numba is not None:
     def _kernel_variant(name: str, stream: bool, parallel: bool):
         """The kernel source compiled with its store functions bound (globals are compile-time
         constants in numba); distinct names keep the on-disk caches apart."""
-        glb = {**_KERNEL_PY.__globals__, "_STREAM": stream,
-               "_put2": store2_stream if stream else store2, "_put4": store4_stream if stream else store4}
+        glb = {**_KERNEL_PY.__globals__, "_STREAM": stream, "_block": v4store_block_stream if stream else v4store_block}
         fn = types.FunctionType(_KERNEL_PY.__code__, glb, name)
         fn.__qualname__ = name
         fn.__doc__ = _KERNEL_PY.__doc__
@@ -363,6 +362,19 @@ def _camera_table(M, dM, positions, x0, y0) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([
         KRt.reshape(C, 9), np.transpose(KdRt, (0, 3, 1, 2)).reshape(C, 9 * p), positions, x0[:, None], y0[:, None],
     ], axis=1))
+
+
+def _empty_aligned(shape) -> np.ndarray:
+    """``np.empty(shape)`` (float64, C order) starting on a 64-byte cache-line boundary.
+
+    With the kernel's groups of four observations starting at multiples of four, each group's
+    rows of xy (128 B), A (384 B / 448 B) and B (192 B) then cover whole cache lines, which
+    non-temporal stores write to memory without a partial-line merge.
+    """
+    n = int(np.prod(shape))
+    raw = np.empty(n + 8)
+    start = (-raw.ctypes.data % 64) // 8
+    return raw[start:start + n].reshape(shape)
 
 
 def _check_out(out, K, P):
@@ -463,7 +475,7 @@ def jacobians_batch(
     K, P = cam_idx.shape[0], dM.shape[-1]
     if _numba is not None:
         xy, A, B = _check_out(out, K, P) if out is not None else (
-            np.empty((K, 2)), np.empty((K, 2, P)), np.empty((K, 2, 3)))
+            _empty_aligned((K, 2)), _empty_aligned((K, 2, P)), _empty_aligned((K, 2, 3)))
         args = (_camera_table(M, dM, pos, x0, y0), sys_.n_params, np.ascontiguousarray(X),
                 cam_idx.astype(np.intp, copy=False), pt_idx.astype(np.intp, copy=False),
                 xy, A.reshape(K, 2 * P), B.reshape(K, 6))

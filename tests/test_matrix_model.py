@@ -306,3 +306,37 @@ def test_out_of_range_index_in_a_large_batch_is_named_not_read(which, value, msg
     (pt if which == "pt" else cam)[K - 7] = value
     with pytest.raises(ValueError, match=msg):
         mm.jacobians_batch(100.0, pos, np.zeros((2, 3)), "phi-omega-kappa", X, cam, pt)
+
+
+@pytest.mark.parametrize("system", ["phi-omega-kappa", "quaternion"])
+@pytest.mark.parametrize("offset", [0, 1, 2])
+@pytest.mark.parametrize("K", [997, mm.PARALLEL_MIN_OBSERVATIONS + 1235])
+def test_kernel_groups_heads_tails_and_buffer_alignment(system, offset, K):
+    # runs of one camera of every length 1..9, starting anywhere: the kernel's four-observation
+    # groups start at multiples of four, with scalar heads and tails around them; out= buffers
+    # 0, 8 and 16 bytes past a cache line; every element must be written (NaN-filled before)
+    rng = np.random.default_rng(12)
+    C = 5
+    runs = np.resize(np.arange(1, 10), K)
+    ci = np.repeat(np.arange(runs.size) % C, runs)[:K]
+    pos, X, _, pi = random_block(rng, C=C, P=3000, K=K)
+    s = rot.get(system)
+    R = rot.get("omega-phi-kappa").matrix(rng.uniform(-0.2, 0.2, (C, 3)))
+    rots = s.from_matrix(R)
+    P = 3 + s.n_params
+
+    def buffer(shape):
+        raw = np.full(int(np.prod(shape)) + 8, np.nan)
+        start = (-raw.ctypes.data % 64) // 8 + offset
+        return raw[start:start + int(np.prod(shape))].reshape(shape)
+
+    out = (buffer((K, 2)), buffer((K, 2, P)), buffer((K, 2, 3)))
+    xy, A, B = mm.jacobians_batch(100.0, pos, rots, system, X, ci, pi, out=out)
+    f = np.full(C, 100.0)
+    M, dM = mm.projection_matrix(f, pos, R), mm.dM_dparams(f, pos, R, s.d_matrix(rots))
+    xr, An, Bn = mm._observation_blocks_numpy(M, dM, pos, X, ci, pi)
+    case = f"{system} offset={8 * offset} B K={K}"
+    assert row_rel(A, An) < 1e-14 and row_rel(B, Bn) < 1e-14, case
+    np.testing.assert_allclose(xy, xr, rtol=0, atol=1e-12, err_msg=case)
+    # without out=, the outputs start on a cache line (whole-line non-temporal stores)
+    assert all(a.ctypes.data % 64 == 0 for a in mm.jacobians_batch(100.0, pos, rots, system, X, ci, pi)), case

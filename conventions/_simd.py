@@ -1,0 +1,218 @@
+"""A four-lane float64 vector type for the numba kernels (explicit SIMD).
+
+The batched Jacobian evaluates four observations of one camera at once. LLVM's loop vectoriser
+can do that arithmetic only in loops that keep every intermediate in scratch arrays, and those
+scratch stores queue in the core's in-order store buffer behind the kernel's non-temporal
+output stores: the arithmetic then waits while the outputs drain to memory. With every
+intermediate in registers, the arithmetic runs while the stores drain. Numba has no SIMD type,
+so this module adds one (``f64x4``, an LLVM ``<4 x double>``) with the few operations the
+kernel needs:
+
+- ``v4load(a, i)``: ``a[i:i + 4]`` of a 1-D C-contiguous float64 array, one load;
+- ``+ - * /`` between two vectors, or a vector and a number (put in all four lanes), and unary
+  ``-``: lane-wise IEEE operations, exactly the scalar ones (no reassociation, no contraction
+  into fused multiply-adds), so a lane holds what the scalar expression gives;
+- ``v4mask_not_negative(v)``: a 4-bit mask of the lanes where ``not (v < 0)`` (NaN included);
+- ``v4store_block(a, k, cols)``: ``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for
+  l = 0..3, ``m = len(cols)``: the four rows are transposed in registers (4 x 4 blocks, then
+  pairs, then singles) and stored row after row in address order, so each cache line is
+  completed by consecutive stores; ``v4store_block_stream`` tags those stores ``!nontemporal``
+  (see :mod:`._vector_stores`).
+
+No bounds are checked (the kernel indexes within its own loops). On targets without 256-bit
+vectors LLVM splits the type into narrower registers, with the same results.
+"""
+
+from __future__ import annotations
+
+import operator
+
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.core.extending import intrinsic, models, overload, register_model
+
+__all__ = ["f64x4", "v4load", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
+
+_VTY = ir.VectorType(ir.DoubleType(), 4)
+_I32 = ir.IntType(32)
+
+
+class F64x4(types.Type):
+    """Numba type of a ``<4 x double>`` value (exists only inside compiled code)."""
+
+    def __init__(self):
+        super().__init__(name="f64x4")
+
+
+f64x4 = F64x4()
+
+
+@register_model(F64x4)
+class _F64x4Model(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, _VTY)
+
+
+def _splat(builder, value):
+    vec = builder.insert_element(ir.Constant(_VTY, ir.Undefined), value, _I32(0))
+    return builder.shuffle_vector(vec, ir.Constant(_VTY, ir.Undefined), ir.Constant(ir.VectorType(_I32, 4), [0] * 4))
+
+
+def _as_vector(context, builder, ty, value):
+    if isinstance(ty, F64x4):
+        return value
+    return _splat(builder, context.cast(builder, value, ty, types.float64))
+
+
+def _is_scalar(ty):
+    return isinstance(ty, (types.Float, types.Integer))
+
+
+def _binary(op_name):
+    @intrinsic
+    def vop(typingctx, a, b):
+        if not ((isinstance(a, F64x4) and (isinstance(b, F64x4) or _is_scalar(b)))
+                or (_is_scalar(a) and isinstance(b, F64x4))):
+            return None
+
+        def codegen(context, builder, signature, args):
+            x = _as_vector(context, builder, signature.args[0], args[0])
+            y = _as_vector(context, builder, signature.args[1], args[1])
+            return getattr(builder, op_name)(x, y)
+
+        return f64x4(a, b), codegen
+
+    return vop
+
+
+_v4add, _v4sub, _v4mul, _v4div = (_binary(n) for n in ("fadd", "fsub", "fmul", "fdiv"))
+
+
+def _register_operator(op, vop):
+    @overload(op)
+    def _ov(a, b):
+        if isinstance(a, F64x4) or isinstance(b, F64x4):
+            return lambda a, b: vop(a, b)
+        return None
+
+
+for _op, _vop in ((operator.add, _v4add), (operator.sub, _v4sub), (operator.mul, _v4mul), (operator.truediv, _v4div)):
+    _register_operator(_op, _vop)
+
+
+@intrinsic
+def _v4neg(typingctx, a):
+    if not isinstance(a, F64x4):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fneg(args[0])
+
+    return f64x4(a), codegen
+
+
+@overload(operator.neg)
+def _ov_neg(a):
+    if isinstance(a, F64x4):
+        return lambda a: _v4neg(a)
+    return None
+
+
+def _check_1d(arr):
+    if not (isinstance(arr, types.Array) and arr.ndim == 1 and arr.dtype == types.float64 and arr.layout == "C"):
+        raise TypeError(f"v4load needs a C-contiguous 1-D float64 array, got {arr}")
+
+
+@intrinsic
+def v4load(typingctx, arr, i):
+    """``arr[i:i + 4]`` as one (unaligned) vector load."""
+    _check_1d(arr)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        return builder.load(builder.bitcast(ptr, _VTY.as_pointer()), align=8)
+
+    return f64x4(arr, i), codegen
+
+
+@intrinsic
+def v4mask_not_negative(typingctx, v):
+    """Bit l set where ``not (v[l] < 0)``: lane l is zero, positive or NaN."""
+    if not isinstance(v, F64x4):
+        raise TypeError(f"v4mask_not_negative needs an f64x4, got {v}")
+
+    def codegen(context, builder, signature, args):
+        cmp = builder.fcmp_unordered(">=", args[0], ir.Constant(_VTY, [0.0] * 4))  # uge: true for NaN
+        return builder.zext(builder.bitcast(cmp, ir.IntType(4)), ir.IntType(64))
+
+    return types.int64(v), codegen
+
+
+def _check_2d(arr, name):
+    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64 and arr.layout == "C"):
+        raise TypeError(f"{name} needs a C-contiguous 2-D float64 array, got {arr}")
+
+
+def _store(builder, vec, ptr, stream):
+    st = builder.store(vec, builder.bitcast(ptr, vec.type.as_pointer()), align=8)
+    if stream:
+        st.set_metadata("nontemporal", builder.module.add_metadata([_I32(1)]))
+
+
+def _shuffle(builder, a, b, mask):
+    return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(_I32, len(mask)), mask))
+
+
+def _block_codegen(stream):
+    def codegen(context, builder, signature, args):
+        aryty, _, colsty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        cols = cgutils.unpack_tuple(builder, args[2], len(colsty))
+        m = len(cols)
+        rows = [[] for _ in range(4)]  # per row: (column, vector) pieces in address order
+        g = 0
+        while g + 4 <= m:
+            a0, a1, a2, a3 = cols[g:g + 4]
+            t0 = _shuffle(builder, a0, a1, [0, 4, 2, 6])
+            t1 = _shuffle(builder, a0, a1, [1, 5, 3, 7])
+            t2 = _shuffle(builder, a2, a3, [0, 4, 2, 6])
+            t3 = _shuffle(builder, a2, a3, [1, 5, 3, 7])
+            for lane, (x, y, lo) in enumerate(((t0, t2, True), (t1, t3, True), (t0, t2, False), (t1, t3, False))):
+                rows[lane].append((g, _shuffle(builder, x, y, [0, 1, 4, 5] if lo else [2, 3, 6, 7])))
+            g += 4
+        if g + 2 <= m:
+            for lane in range(4):
+                rows[lane].append((g, _shuffle(builder, cols[g], cols[g + 1], [lane, 4 + lane])))
+            g += 2
+        if g < m:
+            for lane in range(4):
+                rows[lane].append((g, _shuffle(builder, cols[g], cols[g], [lane])))
+        for lane in range(4):
+            kk = builder.add(args[1], ir.Constant(args[1].type, lane))
+            for j, vec in rows[lane]:
+                ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [kk, ir.Constant(args[1].type, j)],
+                                               wraparound=False)
+                _store(builder, vec, ptr, stream)
+        return context.get_dummy_value()
+
+    return codegen
+
+
+def _block_intrinsic(stream):
+    def block(typingctx, arr, k, cols):
+        _check_2d(arr, "v4store_block")
+        if not (isinstance(cols, types.UniTuple) and isinstance(cols.dtype, F64x4)):
+            raise TypeError(f"v4store_block needs a tuple of f64x4 columns, got {cols}")
+        return types.void(arr, k, cols), _block_codegen(stream)
+
+    return intrinsic(block)
+
+
+#: ``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for l = 0..3 (``m = len(cols)``, at most
+#: the row width): transposed in registers, then stored row after row in address order (each
+#: cache line is completed by consecutive stores)
+v4store_block = _block_intrinsic(False)
+v4store_block_stream = _block_intrinsic(True)

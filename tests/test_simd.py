@@ -1,0 +1,93 @@
+"""The f64x4 vector type (conventions._simd): each lane does what NumPy's scalar IEEE arithmetic
+does, and the transposing block store writes exactly what element-wise assignment writes."""
+
+import numba
+import numpy as np
+import pytest
+
+from conventions._simd import v4load, v4mask_not_negative, v4store_block, v4store_block_stream
+from conventions._vector_stores import store_fence
+
+
+@numba.njit
+def _arithmetic(a, b, out):
+    x = v4load(a, 0)
+    y = v4load(b, 1)  # an unaligned load (8 bytes in)
+    cols = (x + y, x - y, x * y, x / y, -x, 2.5 * x, x - 3, 7.0 / y, y + 1.5, x * 0.1 - y / 3.0)
+    v4store_block(out, 0, cols)
+
+
+def test_lanes_are_the_scalar_ieee_operations():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=4) * 1e3
+    b = np.r_[0.0, rng.normal(size=3), 0.0]
+    b[2] = 0.0  # x / 0 and 7 / 0: inf, as numpy gives
+    got = np.empty((4, 10))
+    _arithmetic(a, b, got)
+    x, y = a, b[1:5]
+    with np.errstate(divide="ignore"):
+        want = np.c_[x + y, x - y, x * y, x / y, -x, 2.5 * x, x - 3, 7.0 / y, y + 1.5, x * 0.1 - y / 3.0]
+    np.testing.assert_array_equal(got, want)
+
+
+@numba.njit
+def _mask(a):
+    return v4mask_not_negative(v4load(a, 0))
+
+
+@pytest.mark.parametrize("values, bits", [
+    ([-1.0, -2.0, -1e-300, -np.inf], 0b0000),
+    ([0.0, -1.0, -1.0, -1.0], 0b0001),
+    ([-1.0, np.nan, -1.0, 3.0], 0b1010),
+    ([-0.0, -1.0, np.inf, -1.0], 0b0101),  # -0.0 < 0 is false
+])
+def test_not_negative_mask_flags_zero_positive_and_nan_lanes(values, bits):
+    a = np.array(values)
+    assert _mask(a) == bits == sum(1 << i for i in range(4) if not a[i] < 0)
+
+
+def _make_writer(m, stream):
+    """A jitted ``write(out, src, k)``: the block store of m columns, column c = src[4c:4c + 4]
+    (numba builds tuples of compile-time length only: one source per width)."""
+    src = "\n".join([
+        "def write(out, src, k):",
+        "    cols = (" + ", ".join(f"v4load(src, {4 * c})" for c in range(m)) + ",)",
+        "    store(out, k, cols)",
+        "    store_fence()",
+    ])
+    env = {"v4load": v4load, "store": v4store_block_stream if stream else v4store_block, "store_fence": store_fence}
+    exec(src, env)
+    return numba.njit(env["write"])
+
+
+@pytest.mark.parametrize("stream", [False, True])
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 7, 12, 14])
+@pytest.mark.parametrize("offset", [0, 1, 2])  # 0, 8 and 16 bytes past the buffer's start
+def test_block_store_equals_elementwise_assignment(stream, m, offset):
+    rng = np.random.default_rng(m)
+    src = rng.normal(size=4 * m)  # column c = src[4c:4c + 4], lane l = row k + l
+    width = m + 3
+    raw = np.full(offset + 9 * width, -7.0)
+    out = raw[offset:].reshape(9, width)
+    write = _make_writer(m, stream)
+    write(out, src, 3)
+    want = np.full((9, width), -7.0)
+    want[3:7, :m] = src.reshape(m, 4).T
+    np.testing.assert_array_equal(out, want, err_msg=f"m={m} stream={stream} offset={offset}")
+    assert np.all(raw[:offset] == -7.0)
+
+
+def test_wrong_argument_types_are_refused_at_compile_time():
+    @numba.njit
+    def bad_load(a):
+        return v4mask_not_negative(v4load(a, 0))
+
+    with pytest.raises(TypeError, match=r"C-contiguous 1-D float64 array, got array\(float64, 2d, C\)"):
+        bad_load(np.zeros((2, 4)))
+
+    @numba.njit
+    def bad_store(a, b):
+        v4store_block(a, 0, (1.0, 2.0))
+
+    with pytest.raises(TypeError, match=r"tuple of f64x4 columns, got UniTuple\(float64 x 2\)"):
+        bad_store(np.zeros((4, 2)), np.zeros(4))
