@@ -7,8 +7,11 @@ in the same run:
 - ``conventions.jacobians_batch``: x, y, A (2 x 6), B (2 x 3) of every observation, outputs
   allocated by the call (what a caller gets by default); on 1 numba thread and on all of them
   (the kernel is parallel over chunks of observations);
-- ``conventions.jacobians_batch(out=...)``: the same into preallocated buffers (a solver's
-  iterations reuse them), which removes the first-touch page faults of 160 bytes x K of output;
+- ``conventions.jacobians_batch(out=...)``: the same into the buffers an earlier call returned
+  (a solver's iterations reuse them), which removes the first-touch page faults of 160 bytes x K
+  of output; these start on a cache line, so each group of four observations writes whole
+  lines; ``(out=np.empty)``: into buffers the caller allocated with ``np.empty`` (16 bytes past
+  a cache line, where glibc puts large allocations: partial lines at each group's ends);
 - ``cv2.projectPoints`` with its jacobian output (2N x 15: rvec, tvec, f, c, 5 distortion),
   called once per camera on that camera's points (OpenCV has no batched multi-camera form);
 - ``reference: store-only``: a loop that only writes the 160 B of outputs per observation (no
@@ -18,10 +21,19 @@ in the same run:
 - ``memcpy``: a large float64 array copy (``np.copyto``), the machine's memory bandwidth in
   this run, counted as bytes read + written per second.
 
+Paired rounds: the machine is shared and its speed drifts between the contenders' timings, so
+the headline contender (``out=``, all threads) and cv2 are also timed in alternation, round after
+round, and the ratio is formed per round (``paired_speedup_*``: median, min and max over the
+rounds). A contention episode then lowers the ratio of the rounds it falls in, not the
+median; in one run at 02:35 UTC a burst made the plain ``out=`` median 17 ms (8.0x) while the
+paired median stayed at 13.4x.
+
 The bandwidth bound of the Jacobian kernel is the time to move its bytes at that bandwidth:
 per observation it reads two indices (16 B) and one object point (24 B) and writes
 xy (16 B), A (96 B) and B (48 B): 200 B. Reported ratios: ``speedup_vs_opencv`` (observations
-per second over cv2's points per second) and ``fraction_of_bandwidth_bound``.
+per second over cv2's points per second) and ``fraction_of_bandwidth_bound``. The copy's
+stores read each destination line before writing it (counted: read + write, moved: a third
+more), the kernel's streaming stores do not, so the kernel can pass 100 % of this bound.
 
 Run: ``.venv/bin/python bench/jacobian.py [--quick]`` (writes reports/jacobian_bench.json, .md).
 """
@@ -61,6 +73,7 @@ class BlockConfig:
     seed: int = 0
     repeat: int = 7
     copy_mb: int = 512
+    paired_rounds: int = 15
 
 
 def make_block(cfg: BlockConfig):
@@ -120,6 +133,18 @@ def _store_only_streaming(xy, A, B):  # pragma: no cover - jitted
     store_fence()
 
 
+def paired_speedups(peer, ours, rounds: int) -> dict:
+    """Time ``peer`` once and ``ours`` (one untimed call that wakes its threads, then the median
+    of 5) in alternation, ``rounds`` times; the ratio peer / ours per round: its median, min and
+    max (both sides of a round see the same state of the machine)."""
+    ratios = []
+    for _ in range(rounds):
+        t_peer = time_call(peer, repeat=1, warmup=0)["median_s"]
+        ratios.append(t_peer / time_call(ours, repeat=5, warmup=1)["median_s"])
+    return {"paired_rounds": rounds, "paired_speedup_median": float(np.median(ratios)),
+            "paired_speedup_min": float(min(ratios)), "paired_speedup_max": float(max(ratios))}
+
+
 def memory_bandwidth(copy_mb: int, repeat: int) -> dict:
     """Read + write bytes per second of ``np.copyto`` on two touched ``copy_mb`` MB arrays."""
     n = copy_mb * 2**20 // 8
@@ -134,7 +159,8 @@ def run(config: dict) -> list[dict]:
     quick = bool(config.get("quick", False))
     cfg = BlockConfig(seed=int(config.get("seed", 0)))
     if quick:
-        cfg = BlockConfig(cameras=20, observations=20_000, points=5_000, repeat=3, copy_mb=32, seed=cfg.seed)
+        cfg = BlockConfig(cameras=20, observations=20_000, points=5_000, repeat=3, copy_mb=32, seed=cfg.seed,
+                          paired_rounds=3)
     pos, angles, X, ci, pi = make_block(cfg)
     K = ci.size
     case = f"{K:.0e} obs / {cfg.cameras} cams / float64"
@@ -142,10 +168,14 @@ def run(config: dict) -> list[dict]:
     def ours():
         return mm.jacobians_batch(cfg.f_mm, pos, angles, "phi-omega-kappa", X, ci, pi)
 
-    out = (np.empty((K, 2)), np.empty((K, 2, 6)), np.empty((K, 2, 3)))
+    out = ours()  # the buffers a solver reuses: those of its first call
+    own = (np.empty((K, 2)), np.empty((K, 2, 6)), np.empty((K, 2, 3)))
 
     def ours_out():
         return mm.jacobians_batch(cfg.f_mm, pos, angles, "phi-omega-kappa", X, ci, pi, out=out)
+
+    def ours_own():
+        return mm.jacobians_batch(cfg.f_mm, pos, angles, "phi-omega-kappa", X, ci, pi, out=own)
 
     per, Kcv, dist = _opencv_inputs(cfg, pos, angles, X, ci, pi)
 
@@ -153,7 +183,6 @@ def run(config: dict) -> list[dict]:
         for Xc, rvec, tvec in per:
             cv2.projectPoints(Xc, rvec, tvec, Kcv, dist)
 
-    ours()  # compile / load the numba kernel outside the timings
     rows = []
     bw = memory_bandwidth(cfg.copy_mb, cfg.repeat)
     bound_s = K * BYTES_PER_OBSERVATION / bw["bandwidth_Bps"]
@@ -163,7 +192,8 @@ def run(config: dict) -> list[dict]:
     for threads in sorted({1, threads_all}):
         numba.set_num_threads(threads)
         try:
-            for name, fn in (("conventions.jacobians_batch", ours), ("conventions.jacobians_batch(out=)", ours_out)):
+            for name, fn in (("conventions.jacobians_batch", ours), ("conventions.jacobians_batch(out=)", ours_out),
+                             ("conventions.jacobians_batch(out=np.empty)", ours_own)):
                 t = time_call(fn, repeat=cfg.repeat, warmup=1)
                 rows.append({**base, "contender": f"{name} [{threads} thread{'s' if threads > 1 else ''}]", **t,
                              "threads": threads, "obs_per_s": K / t["median_s"],
@@ -178,6 +208,9 @@ def run(config: dict) -> list[dict]:
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"]})
         finally:
             numba.set_num_threads(threads_all)
+    head = next(r for r in rows if r["contender"] == f"conventions.jacobians_batch(out=) [{threads_all} thread"
+                f"{'s' if threads_all > 1 else ''}]")
+    head.update(paired_speedups(opencv, ours_out, cfg.paired_rounds))
     rows.append({**base, "contender": "opencv", **t_cv, "call": "cv2.projectPoints with jacobian, one call per camera",
                  "obs_per_s": K / t_cv["median_s"], "calls": cfg.cameras, "threads": 1})
     rows.append({"scenario": "jacobian", "case": f"memcpy {cfg.copy_mb} MB", "contender": "memcpy (np.copyto)",
@@ -221,15 +254,20 @@ def write_reports(rows: list[dict], outdir: Path, command: str) -> None:
         fr = f"{100 * r['fraction_of_bandwidth_bound']:.0f} %" if "fraction_of_bandwidth_bound" in r else ""
         lines.append(f"| {name} | {r['median_s']:.4f} | {r['iqr_s']:.4f} | {r['obs_per_s']:.3e} | {sp} | {fr} |")
     bw = next(r for r in rows if r["contender"].startswith("memcpy"))
+    head = next(r for r in rows if "paired_speedup_median" in r)
     lines += [
         "",
+        f"Paired rounds ({head['contender']} against cv2.projectPoints, timed in alternation, the ratio per round): "
+        f"median {head['paired_speedup_median']:.1f}x, range {head['paired_speedup_min']:.1f}x to "
+        f"{head['paired_speedup_max']:.1f}x over {head['paired_rounds']} rounds.",
         f"Memory bandwidth (np.copyto of {bw['bytes'] / 2 / 2**20:.0f} MB, read + write): {bw['bandwidth_Bps'] / 1e9:.2f} GB/s; "
         f"bandwidth bound of the kernel ({BYTES_PER_OBSERVATION} B per observation): "
         f"{rows[0]['bandwidth_bound_s']:.4f} s.",
         "Targets: >= 10x cv2.projectPoints per observation, >= 25 % of the bandwidth bound. "
         "The store-only reference rows write the outputs and nothing else, with plain and with non-temporal "
         "(streaming) stores; `jacobians_batch(out=)` on large batches uses the streaming kind, allocated outputs "
-        "the plain kind (fresh pages are zeroed through the cache on first touch).",
+        "the plain kind (fresh pages are zeroed through the cache on first touch). `out=` reuses the buffers of "
+        "an earlier call (they start on a cache line); `out=np.empty` passes buffers allocated by the caller.",
         "",
         f"Produced by: `{command}`",
         "",

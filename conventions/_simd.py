@@ -9,6 +9,8 @@ so this module adds one (``f64x4``, an LLVM ``<4 x double>``) with the few opera
 kernel needs:
 
 - ``v4load(a, i)``: ``a[i:i + 4]`` of a 1-D C-contiguous float64 array, one load;
+- ``v4load3(a, i)``: four interleaved triples ``a[i:i + 12]`` (x, y, z of four points) as the
+  three vectors of their x, y and z;
 - ``+ - * /`` between two vectors, or a vector and a number (put in all four lanes), and unary
   ``-``: lane-wise IEEE operations, exactly the scalar ones (no reassociation, no contraction
   into fused multiply-adds), so a lane holds what the scalar expression gives;
@@ -32,7 +34,7 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic, models, overload, register_model
 
-__all__ = ["f64x4", "v4load", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
+__all__ = ["f64x4", "v4load", "v4load3", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
 
 _VTY = ir.VectorType(ir.DoubleType(), 4)
 _I32 = ir.IntType(32)
@@ -136,6 +138,30 @@ def v4load(typingctx, arr, i):
         return builder.load(builder.bitcast(ptr, _VTY.as_pointer()), align=8)
 
     return f64x4(arr, i), codegen
+
+
+@intrinsic
+def v4load3(typingctx, arr, i):
+    """``(a[i::3], a[i + 1::3], a[i + 2::3])`` over ``a[i:i + 12]``: four interleaved triples
+    (x, y, z rows of four points, e.g. of an ``(n, 3)`` array's flat view) as three vectors
+    (three loads, then two-source shuffles)."""
+    _check_1d(arr)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        vs = []
+        for n in range(3):
+            idx = builder.add(args[1], ir.Constant(args[1].type, 4 * n))
+            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx], wraparound=False)
+            vs.append(builder.load(builder.bitcast(ptr, _VTY.as_pointer()), align=8))
+        v0, v1, v2 = vs  # x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3
+        out = []
+        for first, last in (([0, 3, 6, 0], [0, 1, 2, 5]), ([1, 4, 7, 0], [0, 1, 2, 6]), ([2, 5, 0, 0], [0, 1, 4, 7])):
+            out.append(_shuffle(builder, _shuffle(builder, v0, v1, first), v2, last))
+        return context.make_tuple(builder, signature.return_type, out)
+
+    return types.UniTuple(f64x4, 3)(arr, i), codegen
 
 
 @intrinsic

@@ -176,7 +176,7 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
 _CHUNK = 4096
 
 if _numba is not None:
-    from ._simd import v4load, v4mask_not_negative, v4store_block, v4store_block_stream
+    from ._simd import v4load3, v4mask_not_negative, v4store_block, v4store_block_stream
     from ._vector_stores import store_fence
 
     # bound per compiled variant by _kernel_variant; these module-level values are the serial ones
@@ -220,9 +220,9 @@ if _numba is not None:
         Mc = _rotation_block(T, c, 0)
         for k in range(k0, k1):
             t = k - s
-            d1 = G[t] - T[c, o]
-            d2 = G[_CHUNK + t] - T[c, o + 1]
-            d3 = G[2 * _CHUNK + t] - T[c, o + 2]
+            d1 = G[3 * t] - T[c, o]
+            d2 = G[3 * t + 1] - T[c, o + 1]
+            d3 = G[3 * t + 2] - T[c, o + 2]
             L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
             if not L < 0.0 and bad[ch] < 0:
                 bad[ch] = k
@@ -246,7 +246,7 @@ if _numba is not None:
         here, in the pass that reads them, rather than by separate reductions before the call).
         Parallel over chunks of ``_CHUNK`` observations (numba threads; ``numba.set_num_threads``).
 
-        Per chunk: (1) gather the object points into X, Y, Z rows (a short loop that keeps many
+        Per chunk: (1) gather the object points (a short loop that keeps many
         cache misses in flight); (2) per run of observations of one camera, the camera's
         constants are hoisted and four observations at a time, from a multiple of four on, are
         evaluated in registers (:mod:`._simd`: no intermediate goes through memory, so the
@@ -268,7 +268,7 @@ if _numba is not None:
         for ch in _numba.prange(nch):
             s = ch * _CHUNK
             e = min(s + _CHUNK, K)
-            G = np.empty(3 * _CHUNK)  # X, Y, Z rows of the chunk's object points
+            G = np.empty(3 * _CHUNK)  # the chunk's object points, (X, Y, Z) after (X, Y, Z)
             for k in range(s, e):
                 j = pt_idx[k]
                 c = cam_idx[k]
@@ -276,9 +276,9 @@ if _numba is not None:
                     if bad_index[ch] < 0:
                         bad_index[ch] = k
                     j = 0
-                G[k - s] = X[j, 0]
-                G[_CHUNK + k - s] = X[j, 1]
-                G[2 * _CHUNK + k - s] = X[j, 2]
+                G[3 * (k - s)] = X[j, 0]
+                G[3 * (k - s) + 1] = X[j, 1]
+                G[3 * (k - s) + 2] = X[j, 2]
             if bad_index[ch] >= 0:
                 continue
             a = s
@@ -299,10 +299,10 @@ if _numba is not None:
                     i = min((a + 3) & ~3, r)  # groups start at multiples of 4 (cache-line aligned rows)
                     _scalar_run(T, p, c, G, s, a, i, xy, A, B, bad, ch)
                     while i + 4 <= r:
-                        t = i - s
-                        d1 = v4load(G, t) - X0
-                        d2 = v4load(G, _CHUNK + t) - X1
-                        d3 = v4load(G, 2 * _CHUNK + t) - X2
+                        Gx, Gy, Gz = v4load3(G, 3 * (i - s))
+                        d1 = Gx - X0
+                        d2 = Gy - X1
+                        d3 = Gz - X2
                         L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
                         nonneg = v4mask_not_negative(L)
                         if nonneg != 0 and bad[ch] < 0:
