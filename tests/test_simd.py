@@ -5,7 +5,7 @@ import numba
 import numpy as np
 import pytest
 
-from conventions._simd import v4load, v4mask_not_negative, v4store_block, v4store_block_stream
+from conventions._simd import v4load, v4load3, v4mask_not_negative, v4store_block, v4store_block_stream
 from conventions._vector_stores import store_fence
 
 
@@ -28,6 +28,21 @@ def test_lanes_are_the_scalar_ieee_operations():
     with np.errstate(divide="ignore"):
         want = np.c_[x + y, x - y, x * y, x / y, -x, 2.5 * x, x - 3, 7.0 / y, y + 1.5, x * 0.1 - y / 3.0]
     np.testing.assert_array_equal(got, want)
+
+
+@numba.njit
+def _deinterleave(a, i, out):
+    x, y, z = v4load3(a, i)
+    v4store_block(out, 0, (x, y, z))
+
+
+@pytest.mark.parametrize("i", [0, 1, 3])
+def test_load3_deinterleaves_four_points(i):
+    pts = np.random.default_rng(i).normal(size=(5, 3))
+    flat = np.r_[np.full(i, np.nan), pts.ravel()]  # points 0-3 from flat[i], point 4 after them
+    got = np.empty((4, 3))
+    _deinterleave(flat, i, got)
+    np.testing.assert_array_equal(got, pts[:4])
 
 
 @numba.njit
