@@ -21,12 +21,13 @@ in the same run:
 - ``memcpy``: a large float64 array copy (``np.copyto``), the machine's memory bandwidth in
   this run, counted as bytes read + written per second.
 
-Paired rounds: the machine is shared and its speed drifts between the contenders' timings, so
-the headline contender (``out=``, all threads) and cv2 are also timed in alternation, round after
-round, and the ratio is formed per round (``paired_speedup_*``: median, min and max over the
-rounds). A contention episode then lowers the ratio of the rounds it falls in, not the
-median; in one run at 02:35 UTC a burst made the plain ``out=`` median 17 ms (8.0x) while the
-paired median stayed at 13.4x.
+Paired rounds: the machine is shared and its speed drifts for seconds at a time, so the
+headline contender (``out=``, all threads) and cv2 are timed in alternation, round after round
+(``paired_rounds`` of them): their medians are taken over the same stretch of time, and every
+ratio of the case uses that cv2 median. The ratio is also formed per round
+(``paired_speedup_*``: its median, min and max over the rounds). A contention episode then
+lowers the rounds it falls in, on both sides. (Timed apart, in one run on 15 December a burst
+made the ``out=`` median 17 ms, 8.0x, while the per-round ratio's median was 13.4x.)
 
 The bandwidth bound of the Jacobian kernel is the time to move its bytes at that bandwidth:
 per observation it reads two indices (16 B) and one object point (24 B) and writes
@@ -73,7 +74,7 @@ class BlockConfig:
     seed: int = 0
     repeat: int = 7
     copy_mb: int = 512
-    paired_rounds: int = 15
+    paired_rounds: int = 21
 
 
 def make_block(cfg: BlockConfig):
@@ -133,16 +134,26 @@ def _store_only_streaming(xy, A, B):  # pragma: no cover - jitted
     store_fence()
 
 
-def paired_speedups(peer, ours, rounds: int) -> dict:
-    """Time ``peer`` once and ``ours`` (one untimed call that wakes its threads, then the median
-    of 5) in alternation, ``rounds`` times; the ratio peer / ours per round: its median, min and
-    max (both sides of a round see the same state of the machine)."""
-    ratios = []
+def _summary(times) -> dict:
+    t = np.asarray(times)
+    q1, q3 = np.percentile(t, [25, 75])
+    return {"median_s": float(np.median(t)), "min_s": float(t.min()), "max_s": float(t.max()),
+            "iqr_s": float(q3 - q1), "runs": int(t.size), "loops": 1}
+
+
+def paired_rounds(peer, ours, rounds: int) -> tuple[dict, dict, dict]:
+    """``peer`` (one call) and ``ours`` (one untimed call that wakes its threads, then the median
+    of 5 calls) timed in alternation, ``rounds`` times. Returns the peer's and our timing
+    summaries over the rounds (``time_call``'s keys) and the per-round ratio peer / ours: its
+    median, min and max (both sides of a round see the same state of the machine)."""
+    t_peer, t_ours = [], []
     for _ in range(rounds):
-        t_peer = time_call(peer, repeat=1, warmup=0)["median_s"]
-        ratios.append(t_peer / time_call(ours, repeat=5, warmup=1)["median_s"])
-    return {"paired_rounds": rounds, "paired_speedup_median": float(np.median(ratios)),
-            "paired_speedup_min": float(min(ratios)), "paired_speedup_max": float(max(ratios))}
+        t_peer.append(time_call(peer, repeat=1, warmup=0)["median_s"])
+        t_ours.append(time_call(ours, repeat=5, warmup=1)["median_s"])
+    ratios = np.asarray(t_peer) / np.asarray(t_ours)
+    return _summary(t_peer), _summary(t_ours), {
+        "paired_rounds": rounds, "paired_speedup_median": float(np.median(ratios)),
+        "paired_speedup_min": float(ratios.min()), "paired_speedup_max": float(ratios.max())}
 
 
 def memory_bandwidth(copy_mb: int, repeat: int) -> dict:
@@ -186,7 +197,9 @@ def run(config: dict) -> list[dict]:
     rows = []
     bw = memory_bandwidth(cfg.copy_mb, cfg.repeat)
     bound_s = K * BYTES_PER_OBSERVATION / bw["bandwidth_Bps"]
-    t_cv = time_call(opencv, repeat=cfg.repeat, warmup=1)
+    opencv()
+    # the headline pair, in alternation: cv2's timing for every ratio of this case comes from here
+    t_cv, t_head, paired = paired_rounds(opencv, ours_out, cfg.paired_rounds)
     base = {"scenario": "jacobian", "case": case, "n": int(K), "n_unit": "observations", "group": "jacobian"}
     threads_all = numba.get_num_threads()
     for threads in sorted({1, threads_all}):
@@ -194,7 +207,8 @@ def run(config: dict) -> list[dict]:
         try:
             for name, fn in (("conventions.jacobians_batch", ours), ("conventions.jacobians_batch(out=)", ours_out),
                              ("conventions.jacobians_batch(out=np.empty)", ours_own)):
-                t = time_call(fn, repeat=cfg.repeat, warmup=1)
+                headline = threads == threads_all and fn is ours_out
+                t = {**t_head, **paired} if headline else time_call(fn, repeat=cfg.repeat, warmup=1)
                 rows.append({**base, "contender": f"{name} [{threads} thread{'s' if threads > 1 else ''}]", **t,
                              "threads": threads, "obs_per_s": K / t["median_s"],
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"],
@@ -208,9 +222,6 @@ def run(config: dict) -> list[dict]:
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"]})
         finally:
             numba.set_num_threads(threads_all)
-    head = next(r for r in rows if r["contender"] == f"conventions.jacobians_batch(out=) [{threads_all} thread"
-                f"{'s' if threads_all > 1 else ''}]")
-    head.update(paired_speedups(opencv, ours_out, cfg.paired_rounds))
     rows.append({**base, "contender": "opencv", **t_cv, "call": "cv2.projectPoints with jacobian, one call per camera",
                  "obs_per_s": K / t_cv["median_s"], "calls": cfg.cameras, "threads": 1})
     rows.append({"scenario": "jacobian", "case": f"memcpy {cfg.copy_mb} MB", "contender": "memcpy (np.copyto)",
@@ -257,7 +268,8 @@ def write_reports(rows: list[dict], outdir: Path, command: str) -> None:
     head = next(r for r in rows if "paired_speedup_median" in r)
     lines += [
         "",
-        f"Paired rounds ({head['contender']} against cv2.projectPoints, timed in alternation, the ratio per round): "
+        f"Paired rounds ({head['contender']} and cv2.projectPoints timed in alternation; both medians above come "
+        f"from them; the ratio per round): "
         f"median {head['paired_speedup_median']:.1f}x, range {head['paired_speedup_min']:.1f}x to "
         f"{head['paired_speedup_max']:.1f}x over {head['paired_rounds']} rounds.",
         f"Memory bandwidth (np.copyto of {bw['bytes'] / 2 / 2**20:.0f} MB, read + write): {bw['bandwidth_Bps'] / 1e9:.2f} GB/s; "

@@ -421,7 +421,10 @@ def jacobians_batch(
     cam_idx, pt_idx : ``(K,)`` integer indices of each observation (camera, point). When both are
         None, observation k is camera k seeing point k (``C == P == K``).
     out : optional ``(xy, A, B)`` preallocated C-contiguous float64 arrays of the shapes below
-        (a solver's buffers, reused between iterations); they are filled and returned.
+        (a solver's buffers, reused between iterations); they are filled and returned. The
+        arrays an earlier call returned are the fastest choice: they start on a 64-byte cache
+        line, so each group of four observations writes whole lines (any other alignment gives
+        the same values, with partial lines at the groups' ends).
 
     Returns
     -------
