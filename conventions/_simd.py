@@ -34,6 +34,8 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic, models, overload, register_model
 
+from ._vector_stores import check_2d, store_vector
+
 __all__ = ["f64x4", "v4load", "v4load3", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
 
 _VTY = ir.VectorType(ir.DoubleType(), 4)
@@ -177,17 +179,6 @@ def v4mask_not_negative(typingctx, v):
     return types.int64(v), codegen
 
 
-def _check_2d(arr, name):
-    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64 and arr.layout == "C"):
-        raise TypeError(f"{name} needs a C-contiguous 2-D float64 array, got {arr}")
-
-
-def _store(builder, vec, ptr, stream):
-    st = builder.store(vec, builder.bitcast(ptr, vec.type.as_pointer()), align=8)
-    if stream:
-        st.set_metadata("nontemporal", builder.module.add_metadata([_I32(1)]))
-
-
 def _shuffle(builder, a, b, mask):
     return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(_I32, len(mask)), mask))
 
@@ -221,7 +212,7 @@ def _block_codegen(stream):
             for j, vec in rows[lane]:
                 ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [kk, ir.Constant(args[1].type, j)],
                                                wraparound=False)
-                _store(builder, vec, ptr, stream)
+                store_vector(builder, vec, ptr, stream)
         return context.get_dummy_value()
 
     return codegen
@@ -229,7 +220,7 @@ def _block_codegen(stream):
 
 def _block_intrinsic(stream):
     def block(typingctx, arr, k, cols):
-        _check_2d(arr, "v4store_block")
+        check_2d(arr, "v4store_block needs")
         if not (isinstance(cols, types.UniTuple) and isinstance(cols.dtype, F64x4)):
             raise TypeError(f"v4store_block needs a tuple of f64x4 columns, got {cols}")
         return types.void(arr, k, cols), _block_codegen(stream)

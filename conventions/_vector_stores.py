@@ -29,6 +29,14 @@ from numba.core.extending import intrinsic
 __all__ = ["store2", "store2_stream", "store4", "store4_stream", "store_fence"]
 
 
+def store_vector(builder, vec, ptr, nontemporal: bool):
+    """Emit ``*ptr = vec`` (any vector type; ``align 8``), tagged ``!nontemporal`` if asked (the
+    codegen helper shared with :mod:`._simd`)."""
+    st = builder.store(vec, builder.bitcast(ptr, vec.type.as_pointer()), align=8)
+    if nontemporal:
+        st.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+
+
 def _store_codegen(width: int, nontemporal: bool):
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
@@ -39,44 +47,43 @@ def _store_codegen(width: int, nontemporal: bool):
         for n in range(width):
             val = context.cast(builder, args[3 + n], signature.args[3 + n], types.float64)
             vec = builder.insert_element(vec, val, ir.IntType(32)(n))
-        st = builder.store(vec, builder.bitcast(ptr, vty.as_pointer()), align=8)
-        if nontemporal:
-            st.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
+        store_vector(builder, vec, ptr, nontemporal)
         return context.get_dummy_value()
 
     return codegen
 
 
-def _check_array(arr):
+def check_2d(arr, what: str = "vector stores need") -> None:
+    """TypeError unless ``arr`` is a C-contiguous 2-D float64 array type (at compile time)."""
     if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64 and arr.layout == "C"):
-        raise TypeError(f"vector stores need a C-contiguous 2-D float64 array, got {arr}")
+        raise TypeError(f"{what} a C-contiguous 2-D float64 array, got {arr}")
 
 
 @intrinsic
 def store4(typingctx, arr, i, j, v0, v1, v2, v3):
     """``arr[i, j:j + 4] = v0, v1, v2, v3`` as one vector store."""
-    _check_array(arr)
+    check_2d(arr)
     return types.void(arr, i, j, v0, v1, v2, v3), _store_codegen(4, False)
 
 
 @intrinsic
 def store4_stream(typingctx, arr, i, j, v0, v1, v2, v3):
     """``arr[i, j:j + 4] = v0, v1, v2, v3`` as one non-temporal vector store."""
-    _check_array(arr)
+    check_2d(arr)
     return types.void(arr, i, j, v0, v1, v2, v3), _store_codegen(4, True)
 
 
 @intrinsic
 def store2(typingctx, arr, i, j, v0, v1):
     """``arr[i, j:j + 2] = v0, v1`` as one vector store."""
-    _check_array(arr)
+    check_2d(arr)
     return types.void(arr, i, j, v0, v1), _store_codegen(2, False)
 
 
 @intrinsic
 def store2_stream(typingctx, arr, i, j, v0, v1):
     """``arr[i, j:j + 2] = v0, v1`` as one non-temporal vector store."""
-    _check_array(arr)
+    check_2d(arr)
     return types.void(arr, i, j, v0, v1), _store_codegen(2, True)
 
 
