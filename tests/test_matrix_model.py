@@ -340,3 +340,44 @@ def test_kernel_groups_heads_tails_and_buffer_alignment(system, offset, K):
     np.testing.assert_allclose(xy, xr, rtol=0, atol=1e-12, err_msg=case)
     # without out=, the outputs start on a cache line (whole-line non-temporal stores)
     assert all(a.ctypes.data % 64 == 0 for a in mm.jacobians_batch(100.0, pos, rots, system, X, ci, pi)), case
+
+
+def _kappa_only_system():
+    """A user-defined one-parameter system (a rotation about the Z axis): the kernel's scalar form
+    for systems with other than 3 or 4 parameters."""
+    def matrix(p):
+        c, s = np.cos(p[..., 0]), np.sin(p[..., 0])
+        R = np.zeros(p.shape[:-1] + (3, 3))
+        R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+        return R
+
+    def d_matrix(p):
+        c, s = np.cos(p[..., 0]), np.sin(p[..., 0])
+        dR = np.zeros(p.shape[:-1] + (1, 3, 3))
+        dR[..., 0, 0, 0], dR[..., 0, 0, 1], dR[..., 0, 1, 0], dR[..., 0, 1, 1] = -s, -c, c, -s
+        return dR
+
+    return rot.RotationSystem("kappa-only", ("kappa",), matrix, lambda R: np.arctan2(R[..., 1, 0], R[..., 0, 0])[..., None],
+                              d_matrix)
+
+
+@pytest.mark.parametrize("K", [5000, mm.PARALLEL_MIN_OBSERVATIONS + 7])
+def test_kernel_scalar_form_for_a_one_parameter_system(K):
+    rng = np.random.default_rng(13)
+    pos, X, ci, pi = random_block(rng, C=6, P=4000, K=K)
+    ci = np.sort(ci)
+    s = _kappa_only_system()
+    kappa = rng.uniform(-3, 3, (6, 1))
+    xy, A, B = mm.jacobians_batch(100.0, pos, kappa, s, X, ci, pi)
+    assert A.shape == (K, 2, 4)
+    f = np.full(6, 100.0)
+    R = s.matrix(kappa)
+    M, dM = mm.projection_matrix(f, pos, R), mm.dM_dparams(f, pos, R, s.d_matrix(kappa))
+    xr, An, Bn = mm._observation_blocks_numpy(M, dM, pos, X, ci, pi)
+    assert row_rel(A, An) < 1e-14 and row_rel(B, Bn) < 1e-14
+    np.testing.assert_allclose(xy, xr, rtol=0, atol=1e-12)
+    # independent of the registry: the kappa column against a central difference of the projection
+    h = 1e-6
+    xp = mm.jacobians_batch(100.0, pos, kappa + h, s, X, ci, pi)[0]
+    xm = mm.jacobians_batch(100.0, pos, kappa - h, s, X, ci, pi)[0]
+    np.testing.assert_allclose(A[:, :, 3], (xp - xm) / (2 * h), rtol=1e-6, atol=1e-8)
