@@ -9,8 +9,9 @@ so this module adds one (``f64x4``, an LLVM ``<4 x double>``) with the few opera
 kernel needs:
 
 - ``v4load(a, i)``: ``a[i:i + 4]`` of a 1-D C-contiguous float64 array, one load;
-- ``v4load3(a, i)``: four interleaved triples ``a[i:i + 12]`` (x, y, z of four points) as the
-  three vectors of their x, y and z;
+- ``v4gather3(a, i0, i1, i2, i3)``: the x, y and z vectors of four points stored at flat
+  offsets i0..i3 (each ``a[i:i + 3]``);
+- ``prefetch(a, i)``: a hint to bring ``a[i]``'s cache line into the caches (no effect on values);
 - ``+ - * /`` between two vectors, or a vector and a number (put in all four lanes), and unary
   ``-``: lane-wise IEEE operations, exactly the scalar ones (no reassociation, no contraction
   into fused multiply-adds), so a lane holds what the scalar expression gives;
@@ -36,7 +37,7 @@ from numba.core.extending import intrinsic, models, overload, register_model
 
 from ._vector_stores import check_2d, store_vector
 
-__all__ = ["f64x4", "v4load", "v4load3", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
+__all__ = ["f64x4", "prefetch", "v4gather3", "v4load", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
 
 _VTY = ir.VectorType(ir.DoubleType(), 4)
 _I32 = ir.IntType(32)
@@ -125,7 +126,7 @@ def _ov_neg(a):
 
 def _check_1d(arr):
     if not (isinstance(arr, types.Array) and arr.ndim == 1 and arr.dtype == types.float64 and arr.layout == "C"):
-        raise TypeError(f"v4load needs a C-contiguous 1-D float64 array, got {arr}")
+        raise TypeError(f"needs a C-contiguous 1-D float64 array, got {arr}")
 
 
 @intrinsic
@@ -143,27 +144,43 @@ def v4load(typingctx, arr, i):
 
 
 @intrinsic
-def v4load3(typingctx, arr, i):
-    """``(a[i::3], a[i + 1::3], a[i + 2::3])`` over ``a[i:i + 12]``: four interleaved triples
-    (x, y, z rows of four points, e.g. of an ``(n, 3)`` array's flat view) as three vectors
-    (three loads, then two-source shuffles)."""
+def v4gather3(typingctx, arr, i0, i1, i2, i3):
+    """``(x, y, z)``: three vectors of the four points stored at ``a[i:i + 3]`` for i = i0..i3
+    (flat offsets into a 1-D array, e.g. ``3 j`` in the flat view of an ``(n, 3)`` array):
+    twelve scalar loads put into lanes."""
     _check_1d(arr)
 
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
         ary = context.make_array(aryty)(context, builder, args[0])
-        vs = []
-        for n in range(3):
-            idx = builder.add(args[1], ir.Constant(args[1].type, 4 * n))
-            ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx], wraparound=False)
-            vs.append(builder.load(builder.bitcast(ptr, _VTY.as_pointer()), align=8))
-        v0, v1, v2 = vs  # x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3
-        out = []
-        for first, last in (([0, 3, 6, 0], [0, 1, 2, 5]), ([1, 4, 7, 0], [0, 1, 2, 6]), ([2, 5, 0, 0], [0, 1, 4, 7])):
-            out.append(_shuffle(builder, _shuffle(builder, v0, v1, first), v2, last))
-        return context.make_tuple(builder, signature.return_type, out)
+        vecs = [ir.Constant(_VTY, ir.Undefined)] * 3
+        for lane, off in enumerate(args[1:5]):
+            for c in range(3):
+                idx = builder.add(off, ir.Constant(off.type, c))
+                ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx], wraparound=False)
+                vecs[c] = builder.insert_element(vecs[c], builder.load(ptr), _I32(lane))
+        return context.make_tuple(builder, signature.return_type, vecs)
 
-    return types.UniTuple(f64x4, 3)(arr, i), codegen
+    return types.UniTuple(f64x4, 3)(arr, i0, i1, i2, i3), codegen
+
+
+@intrinsic
+def prefetch(typingctx, arr, i):
+    """A hint to bring the cache line of ``a[i]`` (1-D float64, ``i`` within it as for a load) into
+    the caches (``llvm.prefetch``: read, high locality); no effect on any value."""
+    _check_1d(arr)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        i8p = ir.IntType(8).as_pointer()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, _I32, _I32, _I32]),
+                                            "llvm.prefetch.p0")
+        builder.call(fn, [builder.bitcast(ptr, i8p), _I32(0), _I32(3), _I32(1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, i), codegen
 
 
 @intrinsic

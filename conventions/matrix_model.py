@@ -171,12 +171,16 @@ try:  # the fused kernel: one pass over the observations, no (K, 12, P) temporar
 except ImportError:  # pragma: no cover - numba is a declared dependency
     _numba = None
 
-#: observations per work unit of the fused kernel: the object points of one chunk are gathered
-#: first (a short loop that keeps many cache misses in flight), then used from L2
+#: observations per work unit of the fused kernel (a numba thread's share is whole chunks)
 _CHUNK = 4096
 
+#: observations by which the prefetch of the object points runs ahead of their use: far enough
+#: for a miss to the last-level cache to be served in time, near enough for the lines to still
+#: be in L1 (at 1e6 observations 16 to 64 gave the same, 256 was slower than no prefetch)
+_AHEAD = 32
+
 if _numba is not None:
-    from ._simd import v4load3, v4mask_not_negative, v4store_block, v4store_block_stream
+    from ._simd import prefetch, v4gather3, v4mask_not_negative, v4store_block, v4store_block_stream
     from ._vector_stores import store_fence
 
     # bound per compiled variant by _kernel_variant; these module-level values are the serial ones
@@ -212,17 +216,17 @@ if _numba is not None:
                 (m3 - yr * m6) * inv, (m4 - yr * m7) * inv, (m5 - yr * m8) * inv)
 
     @_numba.njit(inline="always")
-    def _scalar_run(T, p, c, G, s, k0, k1, xy, A, B, bad, ch):  # pragma: no cover - jitted
+    def _scalar_run(T, p, c, X, pt_idx, k0, k1, xy, A, B, bad, ch):  # pragma: no cover - jitted
         """Observations k0..k1-1 of camera c, one at a time (the scalar form of the kernel's
-        arithmetic; G holds the chunk's gathered points, chunk start s)."""
+        arithmetic)."""
         P = 3 + p
         o = 9 + 9 * p
         Mc = _rotation_block(T, c, 0)
         for k in range(k0, k1):
-            t = k - s
-            d1 = G[3 * t] - T[c, o]
-            d2 = G[3 * t + 1] - T[c, o + 1]
-            d3 = G[3 * t + 2] - T[c, o + 2]
+            j = pt_idx[k]
+            d1 = X[j, 0] - T[c, o]
+            d2 = X[j, 1] - T[c, o + 1]
+            d3 = X[j, 2] - T[c, o + 2]
             L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
             if not L < 0.0 and bad[ch] < 0:
                 bad[ch] = k
@@ -246,15 +250,18 @@ if _numba is not None:
         here, in the pass that reads them, rather than by separate reductions before the call).
         Parallel over chunks of ``_CHUNK`` observations (numba threads; ``numba.set_num_threads``).
 
-        Per chunk: (1) gather the object points (a short loop that keeps many
-        cache misses in flight); (2) per run of observations of one camera, the camera's
-        constants are hoisted and four observations at a time, from a multiple of four on, are
-        evaluated in registers (:mod:`._simd`: no intermediate goes through memory, so the
-        arithmetic overlaps the draining of the stores), transposed and written row after row
-        in address order (``_block``: with outputs starting on a cache line, each group
-        writes whole lines), non-temporal in the ``_STREAM`` variant. The observations of a run
-        before its first and after its last group, and every observation of a system with
-        other than 3 or 4 parameters, take the scalar form (:func:`_scalar_run`). Both forms
+        Per chunk: (1) check the index ranges; (2) per run of observations of one camera, the
+        camera's constants are hoisted and four observations at a time, from a multiple of four
+        on, are evaluated in registers (:mod:`._simd`: no intermediate goes through memory, so
+        the arithmetic overlaps the draining of the stores), transposed and written row after row
+        in address order (``_block``: with outputs starting on a cache line, each group writes
+        whole lines), non-temporal in the ``_STREAM`` variant. The object points are read where
+        they are, prefetched ``_AHEAD`` observations before their use: a prefetch retires at once,
+        so the misses of the random access are in flight while the arithmetic and the stores go
+        on (a separate gather pass into a buffer cost about 3 of 10 ms on 2 threads at 1e6
+        observations). The observations of a run before its first and after its last group,
+        and every observation of a system with other than 3 or 4 parameters, take the scalar
+        form (:func:`_scalar_run`). Both forms
         evaluate the same expressions (:func:`_projection`, :func:`_rotation_columns`).
         """
         K = cam_idx.shape[0]
@@ -263,22 +270,21 @@ if _numba is not None:
         P = 3 + p
         o = 9 + 9 * p
         nch = (K + _CHUNK - 1) // _CHUNK
+        Xf = X.reshape(-1)  # (X, Y, Z) after (X, Y, Z)
         bad = np.full(nch, -1, np.int64)
         bad_index = np.full(nch, -1, np.int64)
         for ch in _numba.prange(nch):
             s = ch * _CHUNK
             e = min(s + _CHUNK, K)
-            G = np.empty(3 * _CHUNK)  # the chunk's object points, (X, Y, Z) after (X, Y, Z)
-            for k in range(s, e):
+            for k in range(s, e):  # the index ranges, before any is used
                 j = pt_idx[k]
                 c = cam_idx[k]
                 if j < 0 or j >= nP or c < 0 or c >= nC:
                     if bad_index[ch] < 0:
                         bad_index[ch] = k
-                    j = 0
-                G[3 * (k - s)] = X[j, 0]
-                G[3 * (k - s) + 1] = X[j, 1]
-                G[3 * (k - s) + 2] = X[j, 2]
+                elif k < s + _AHEAD:
+                    prefetch(Xf, 3 * j)
+                    prefetch(Xf, 3 * j + 2)
             if bad_index[ch] >= 0:
                 continue
             a = s
@@ -297,12 +303,16 @@ if _numba is not None:
                     X0, X1, X2 = T[c, o], T[c, o + 1], T[c, o + 2]
                     px, py = T[c, o + 3], T[c, o + 4]
                     i = min((a + 3) & ~3, r)  # groups start at multiples of 4 (cache-line aligned rows)
-                    _scalar_run(T, p, c, G, s, a, i, xy, A, B, bad, ch)
+                    _scalar_run(T, p, c, X, pt_idx, a, i, xy, A, B, bad, ch)
                     while i + 4 <= r:
-                        Gx, Gy, Gz = v4load3(G, 3 * (i - s))
-                        d1 = Gx - X0
-                        d2 = Gy - X1
-                        d3 = Gz - X2
+                        if i + _AHEAD + 4 <= e:  # the points of the group _AHEAD observations on
+                            for q in range(i + _AHEAD, i + _AHEAD + 4):
+                                prefetch(Xf, 3 * pt_idx[q])
+                                prefetch(Xf, 3 * pt_idx[q] + 2)  # a point may straddle two lines
+                        Px, Py, Pz = v4gather3(Xf, 3 * pt_idx[i], 3 * pt_idx[i + 1], 3 * pt_idx[i + 2], 3 * pt_idx[i + 3])
+                        d1 = Px - X0
+                        d2 = Py - X1
+                        d3 = Pz - X2
                         L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
                         nonneg = v4mask_not_negative(L)
                         if nonneg != 0 and bad[ch] < 0:
@@ -322,7 +332,7 @@ if _numba is not None:
                             x3_, y3_ = _rotation_columns(N3, d1, d2, d3, xr, yr, inv)
                             _block(A, i, (-b0, -b1, -b2, x0_, x1_, x2_, x3_, -b3, -b4, -b5, y0_, y1_, y2_, y3_))
                         i += 4
-                _scalar_run(T, p, c, G, s, i, r, xy, A, B, bad, ch)
+                _scalar_run(T, p, c, X, pt_idx, i, r, xy, A, B, bad, ch)
                 a = r
             if _STREAM:
                 store_fence()

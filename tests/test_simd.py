@@ -5,7 +5,7 @@ import numba
 import numpy as np
 import pytest
 
-from conventions._simd import v4load, v4load3, v4mask_not_negative, v4store_block, v4store_block_stream
+from conventions._simd import prefetch, v4gather3, v4load, v4mask_not_negative, v4store_block, v4store_block_stream
 from conventions._vector_stores import store_fence
 
 
@@ -31,18 +31,20 @@ def test_lanes_are_the_scalar_ieee_operations():
 
 
 @numba.njit
-def _deinterleave(a, i, out):
-    x, y, z = v4load3(a, i)
+def _gather(pts, idx, out):
+    flat = pts.reshape(-1)
+    for k in range(idx.size):
+        prefetch(flat, 3 * idx[k])  # a hint only: the values below must not change
+    x, y, z = v4gather3(flat, 3 * idx[0], 3 * idx[1], 3 * idx[2], 3 * idx[3])
     v4store_block(out, 0, (x, y, z))
 
 
-@pytest.mark.parametrize("i", [0, 1, 3])
-def test_load3_deinterleaves_four_points(i):
-    pts = np.random.default_rng(i).normal(size=(5, 3))
-    flat = np.r_[np.full(i, np.nan), pts.ravel()]  # points 0-3 from flat[i], point 4 after them
+def test_gather3_puts_four_points_into_lanes():
+    pts = np.random.default_rng(3).normal(size=(9, 3))
+    idx = np.array([7, 0, 7, 4])  # repeated and unordered points
     got = np.empty((4, 3))
-    _deinterleave(flat, i, got)
-    np.testing.assert_array_equal(got, pts[:4])
+    _gather(pts, idx, got)
+    np.testing.assert_array_equal(got, pts[idx])
 
 
 @numba.njit
