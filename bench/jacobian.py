@@ -55,7 +55,7 @@ import numpy as np
 from conventions import matrix_model as mm
 from conventions import rotations as rot
 from conventions._vector_stores import store2_stream, store4_stream, store_fence
-from conventions.bench import time_call
+from conventions.bench import summarize_times, time_call
 
 #: bytes moved per observation by jacobians_batch (see the module docstring)
 BYTES_PER_OBSERVATION = 16 + 24 + 16 + 96 + 48
@@ -134,13 +134,6 @@ def _store_only_streaming(xy, A, B):  # pragma: no cover - jitted
     store_fence()
 
 
-def _summary(times) -> dict:
-    t = np.asarray(times)
-    q1, q3 = np.percentile(t, [25, 75])
-    return {"median_s": float(np.median(t)), "min_s": float(t.min()), "max_s": float(t.max()),
-            "iqr_s": float(q3 - q1), "runs": int(t.size), "loops": 1}
-
-
 def paired_rounds(peer, ours, rounds: int) -> tuple[dict, dict, dict]:
     """``peer`` (one call) and ``ours`` (one untimed call that wakes its threads, then the median
     of 5 calls) timed in alternation, ``rounds`` times. Returns the peer's and our timing
@@ -151,7 +144,7 @@ def paired_rounds(peer, ours, rounds: int) -> tuple[dict, dict, dict]:
         t_peer.append(time_call(peer, repeat=1, warmup=0)["median_s"])
         t_ours.append(time_call(ours, repeat=5, warmup=1)["median_s"])
     ratios = np.asarray(t_peer) / np.asarray(t_ours)
-    return _summary(t_peer), _summary(t_ours), {
+    return summarize_times(t_peer), summarize_times(t_ours), {
         "paired_rounds": rounds, "paired_speedup_median": float(np.median(ratios)),
         "paired_speedup_min": float(ratios.min()), "paired_speedup_max": float(ratios.max())}
 

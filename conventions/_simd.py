@@ -124,6 +124,12 @@ def _ov_neg(a):
     return None
 
 
+def _element_pointer(context, builder, aryty, aryval, indices):
+    """Pointer to ``a[indices]`` (numba's own indexing: strides and layout from the type)."""
+    ary = context.make_array(aryty)(context, builder, aryval)
+    return cgutils.get_item_pointer(context, builder, aryty, ary, indices, wraparound=False)
+
+
 def _check_1d(arr):
     if not (isinstance(arr, types.Array) and arr.ndim == 1 and arr.dtype == types.float64 and arr.layout == "C"):
         raise TypeError(f"needs a C-contiguous 1-D float64 array, got {arr}")
@@ -135,9 +141,7 @@ def v4load(typingctx, arr, i):
     _check_1d(arr)
 
     def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        ptr = _element_pointer(context, builder, signature.args[0], args[0], [args[1]])
         return builder.load(builder.bitcast(ptr, _VTY.as_pointer()), align=8)
 
     return f64x4(arr, i), codegen
@@ -151,13 +155,11 @@ def v4gather3(typingctx, arr, i0, i1, i2, i3):
     _check_1d(arr)
 
     def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
         vecs = [ir.Constant(_VTY, ir.Undefined)] * 3
         for lane, off in enumerate(args[1:5]):
             for c in range(3):
                 idx = builder.add(off, ir.Constant(off.type, c))
-                ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx], wraparound=False)
+                ptr = _element_pointer(context, builder, signature.args[0], args[0], [idx])
                 vecs[c] = builder.insert_element(vecs[c], builder.load(ptr), _I32(lane))
         return context.make_tuple(builder, signature.return_type, vecs)
 
@@ -171,9 +173,7 @@ def prefetch(typingctx, arr, i):
     _check_1d(arr)
 
     def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]], wraparound=False)
+        ptr = _element_pointer(context, builder, signature.args[0], args[0], [args[1]])
         i8p = ir.IntType(8).as_pointer()
         fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, _I32, _I32, _I32]),
                                             "llvm.prefetch.p0")
@@ -203,7 +203,6 @@ def _shuffle(builder, a, b, mask):
 def _block_codegen(stream):
     def codegen(context, builder, signature, args):
         aryty, _, colsty = signature.args
-        ary = context.make_array(aryty)(context, builder, args[0])
         cols = cgutils.unpack_tuple(builder, args[2], len(colsty))
         m = len(cols)
         rows = [[] for _ in range(4)]  # per row: (column, vector) pieces in address order
@@ -227,8 +226,7 @@ def _block_codegen(stream):
         for lane in range(4):
             kk = builder.add(args[1], ir.Constant(args[1].type, lane))
             for j, vec in rows[lane]:
-                ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [kk, ir.Constant(args[1].type, j)],
-                                               wraparound=False)
+                ptr = _element_pointer(context, builder, aryty, args[0], [kk, ir.Constant(args[1].type, j)])
                 store_vector(builder, vec, ptr, stream)
         return context.get_dummy_value()
 

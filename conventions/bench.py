@@ -51,6 +51,7 @@ import numpy as np
 
 __all__ = [
     "time_call",
+    "summarize_times",
     "EXPECTED_SCENARIOS",
     "library_versions",
     "machine_info",
@@ -109,14 +110,20 @@ def time_call(fn: Callable[[], Any], *, repeat: int = 7, warmup: int = 1, min_ti
         for _ in range(loops):
             fn()
         times.append((time.perf_counter() - t0) / loops)
-    t = np.asarray(times)
+    return summarize_times(times, loops=loops)
+
+
+def summarize_times(times: Sequence[float], *, loops: int = 1) -> dict:
+    """``{"median_s", "min_s", "max_s", "iqr_s", "runs", "loops"}`` of per-call times (seconds), the
+    summary :func:`time_call` returns (also for times a scenario collected itself)."""
+    t = np.asarray(times, dtype=float)
     q1, q3 = np.percentile(t, [25, 75])
     return {
         "median_s": float(np.median(t)),
         "min_s": float(t.min()),
         "max_s": float(t.max()),
         "iqr_s": float(q3 - q1),
-        "runs": int(repeat),
+        "runs": int(t.size),
         "loops": int(loops),
     }
 

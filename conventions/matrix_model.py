@@ -188,7 +188,8 @@ if _numba is not None:
 
     @_numba.njit(inline="always")
     def _rotation_block(T, c, b):  # pragma: no cover - jitted
-        """The 9 entries of one K dR^T/dtheta_q block of camera c's table row (from column b)."""
+        """Nine entries of camera c's table row from column b: K R^T (b = 0) or one
+        K dR^T/dtheta_q block (b = 9 + 9 q), row-major."""
         return (T[c, b], T[c, b + 1], T[c, b + 2], T[c, b + 3], T[c, b + 4], T[c, b + 5],
                 T[c, b + 6], T[c, b + 7], T[c, b + 8])
 
