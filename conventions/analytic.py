@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .camera import BehindCameraError
-from .rotations import _as_float_array
+from ._arrays import as_float_array
 
 __all__ = [
     "wang_rotation_elements",
@@ -49,9 +49,9 @@ def _inputs(f, position, angles, X_world):
     f = np.asarray(f, dtype=np.float64)
     if f.ndim != 0 or not np.isfinite(f) or f <= 0:
         raise ValueError(f"principal distance f must be a positive finite scalar (mm), got {f!r}")
-    Xs = _as_float_array(position, "position", (3,))
-    ang = _as_float_array(angles, "angles", (3,))
-    X = _as_float_array(X_world, "X_world", (3,))
+    Xs = as_float_array(position, "position", (3,))
+    ang = as_float_array(angles, "angles", (3,))
+    X = as_float_array(X_world, "X_world", (3,))
     if Xs.shape != (3,) or ang.shape != (3,):
         raise ValueError(f"one camera expected: position (3,), angles (3,), got {Xs.shape} and {ang.shape}")
     return float(f), Xs, ang, X.reshape(-1, 3)

@@ -35,7 +35,7 @@ import numpy as np
 
 from . import rotations as _rot
 from .camera import Camera, Exterior, Interior
-from .rotations import _as_float_array
+from ._arrays import as_float_array
 
 __all__ = ["BlockOptions", "Block", "BlockTruth", "make_block", "KINDS", "PLACEMENTS"]
 
@@ -290,7 +290,7 @@ class Block:
         if len(systems) != 1:
             raise ValueError(f"all cameras of a block must use one rotation system, got {sorted(systems)}")
         object.__setattr__(self, "cameras", cams)
-        X = _as_float_array(self.X_world, "X_world", (3,))
+        X = as_float_array(self.X_world, "X_world", (3,))
         if X.ndim != 2:
             raise ValueError(f"X_world must have shape (P, 3), got {X.shape}")
         object.__setattr__(self, "X_world", _readonly(X))
@@ -299,7 +299,7 @@ class Block:
         pi = _index_array(self.pt_idx, "pt_idx", P)
         if ci.shape != pi.shape:
             raise ValueError(f"cam_idx {ci.shape} and pt_idx {pi.shape} must have the same shape")
-        xy = _as_float_array(self.xy_photo, "xy_photo", (2,))
+        xy = as_float_array(self.xy_photo, "xy_photo", (2,))
         if xy.shape != (ci.size, 2):
             raise ValueError(f"xy_photo must have shape ({ci.size}, 2) (one row per observation), got {xy.shape}")
         object.__setattr__(self, "cam_idx", _readonly(ci))
@@ -311,7 +311,7 @@ class Block:
         object.__setattr__(self, "sigma_xy", s)
         for idx_name, xyz_name, sig_name in (("gcp_idx", "gcp_X_world", "gcp_sigma"), ("check_idx", "check_X_world", None)):
             idx = _index_array(getattr(self, idx_name), idx_name, P)
-            xyz = _as_float_array(getattr(self, xyz_name), xyz_name, (3,)).reshape(-1, 3)
+            xyz = as_float_array(getattr(self, xyz_name), xyz_name, (3,)).reshape(-1, 3)
             if xyz.shape[0] != idx.size:
                 raise ValueError(f"{xyz_name} must have one row per {idx_name} entry: {xyz.shape[0]} != {idx.size}")
             if np.unique(idx).size != idx.size:
@@ -320,7 +320,7 @@ class Block:
             object.__setattr__(self, xyz_name, _readonly(xyz))
             if sig_name is not None:
                 sig = np.broadcast_to(np.asarray(getattr(self, sig_name), dtype=np.float64), (idx.size, 3)) \
-                    if np.ndim(getattr(self, sig_name)) < 2 else _as_float_array(getattr(self, sig_name), sig_name, (3,))
+                    if np.ndim(getattr(self, sig_name)) < 2 else as_float_array(getattr(self, sig_name), sig_name, (3,))
                 if sig.shape != (idx.size, 3) or not np.all(np.isfinite(sig)) or np.any(sig < 0):
                     raise ValueError(f"{sig_name} must be (G, 3) finite std devs >= 0 (0 = fixed), got shape {sig.shape}")
                 object.__setattr__(self, sig_name, _readonly(sig))
@@ -329,7 +329,7 @@ class Block:
         if (self.camera_prior_position is None) != (self.camera_prior_sigma is None):
             raise ValueError("camera_prior_position and camera_prior_sigma must be given together")
         if self.camera_prior_position is not None:
-            pp = _as_float_array(self.camera_prior_position, "camera_prior_position", (3,))
+            pp = as_float_array(self.camera_prior_position, "camera_prior_position", (3,))
             ps = np.broadcast_to(np.asarray(self.camera_prior_sigma, dtype=np.float64), (C, 3))
             if pp.shape != (C, 3):
                 raise ValueError(f"camera_prior_position must have shape ({C}, 3), got {pp.shape}")
@@ -399,7 +399,7 @@ class Block:
 
         Distortion of the interiors is ignored (synthetic blocks have none).
         """
-        X = self.X_world if X_world is None else _as_float_array(X_world, "X_world", (3,))
+        X = self.X_world if X_world is None else as_float_array(X_world, "X_world", (3,))
         f, x0, y0 = (np.array([getattr(c.interior, a) for c in self.cameras]) for a in ("f", "x0", "y0"))
         return _project_batch(f, x0, y0, self.positions(), self.R_world_from_cam(), X, self.cam_idx, self.pt_idx)
 

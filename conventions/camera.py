@@ -18,13 +18,12 @@ Collinearity (the seed paper's eq 1, with the principal point)::
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
 
 from . import rotations as _rot
-from .rotations import _as_float_array
+from ._arrays import as_float_array, finite_real, pixel_count, positive
 
 __all__ = ["Interior", "Exterior", "Camera", "PIXEL_CONVENTIONS", "BehindCameraError"]
 
@@ -34,33 +33,6 @@ PIXEL_CONVENTIONS = {"opencv": 0.5, "colmap": 0.0}
 
 class BehindCameraError(ValueError):
     """Object points behind the camera or on its principal plane (Zbar >= 0)."""
-
-
-def _finite_real(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    v = float(value)
-    if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return v
-
-
-def _positive(value, name: str) -> float:
-    v = _finite_real(value, name)
-    if v <= 0:
-        raise ValueError(f"{name} must be > 0, got {v!r}")
-    return v
-
-
-def _pixel_count(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (Integral, np.integer)):
-        if isinstance(value, (float, np.floating)) and float(value).is_integer():
-            value = int(value)
-        else:
-            raise TypeError(f"{name} must be a whole number of pixels, got {value!r}")
-    if value <= 0:
-        raise ValueError(f"{name} must be > 0 pixels, got {value!r}")
-    return int(value)
 
 
 def check_pixel_convention(convention: str) -> float:
@@ -95,15 +67,15 @@ class Interior:
     distortion: Any = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "f", _positive(self.f, "principal distance f (mm)"))
-        object.__setattr__(self, "x0", _finite_real(self.x0, "principal point x0 (mm)"))
-        object.__setattr__(self, "y0", _finite_real(self.y0, "principal point y0 (mm)"))
+        object.__setattr__(self, "f", positive(self.f, "principal distance f (mm)"))
+        object.__setattr__(self, "x0", finite_real(self.x0, "principal point x0 (mm)"))
+        object.__setattr__(self, "y0", finite_real(self.y0, "principal point y0 (mm)"))
         if self.pixel_size is not None:
-            object.__setattr__(self, "pixel_size", _positive(self.pixel_size, "pixel_size (mm/px)"))
+            object.__setattr__(self, "pixel_size", positive(self.pixel_size, "pixel_size (mm/px)"))
         if self.width is not None:
-            object.__setattr__(self, "width", _pixel_count(self.width, "width"))
+            object.__setattr__(self, "width", pixel_count(self.width, "width"))
         if self.height is not None:
-            object.__setattr__(self, "height", _pixel_count(self.height, "height"))
+            object.__setattr__(self, "height", pixel_count(self.height, "height"))
 
     # -- pixel frames -------------------------------------------------------------------------
 
@@ -141,14 +113,14 @@ class Interior:
         """Photo coordinates (mm, y up, sensor-centre origin) -> pixels ``(..., 2)``."""
         o = check_pixel_convention(convention)
         ps, w, h = self._require_pixels()
-        xy = _as_float_array(xy_photo, "xy_photo", (2,))
+        xy = as_float_array(xy_photo, "xy_photo", (2,))
         return np.stack([w / 2 + xy[..., 0] / ps - o, h / 2 - xy[..., 1] / ps - o], axis=-1)
 
     def pixel_to_photo(self, uv_pixel, convention: str = "opencv") -> np.ndarray:
         """Pixels ``(..., 2)`` of ``convention`` -> photo coordinates (mm, y up)."""
         o = check_pixel_convention(convention)
         ps, w, h = self._require_pixels()
-        uv = _as_float_array(uv_pixel, "uv_pixel", (2,))
+        uv = as_float_array(uv_pixel, "uv_pixel", (2,))
         return np.stack([(uv[..., 0] + o - w / 2) * ps, (h / 2 - uv[..., 1] - o) * ps], axis=-1)
 
     def with_(self, **changes) -> "Interior":
@@ -176,10 +148,10 @@ class Exterior:
 
     def __post_init__(self) -> None:
         sys_ = _rot.get(self.system)
-        pos = _as_float_array(self.position, "position (Xs, Ys, Zs)", (3,))
+        pos = as_float_array(self.position, "position (Xs, Ys, Zs)", (3,))
         if pos.shape != (3,):
             raise ValueError(f"position (Xs, Ys, Zs) must have shape (3,), got {pos.shape}")
-        rot = _as_float_array(self.rotation, f"rotation ({', '.join(sys_.params)})", (sys_.n_params,))
+        rot = as_float_array(self.rotation, f"rotation ({', '.join(sys_.params)})", (sys_.n_params,))
         if rot.shape != (sys_.n_params,):
             raise ValueError(f"rotation of {sys_.name} must have shape ({sys_.n_params},), got {rot.shape}")
         R = sys_.matrix(rot)
@@ -241,7 +213,7 @@ class Camera:
 
     def image_space(self, X_world) -> np.ndarray:
         """``(Xbar, Ybar, Zbar) = R^T (X - Xs)``, ``(..., 3)``: the point in the PG camera frame."""
-        X = _as_float_array(X_world, "X_world", (3,))
+        X = as_float_array(X_world, "X_world", (3,))
         return (X - self.exterior.position) @ self.exterior.R  # row-vector form of R^T (X - Xs)
 
     def project(self, X_world, *, distort: bool = True) -> np.ndarray:

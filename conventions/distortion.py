@@ -72,8 +72,8 @@ from typing import Any
 
 import numpy as np
 
-from .camera import _finite_real
-from .rotations import _as_float_array
+from ._arrays import finite_real
+from ._arrays import as_float_array
 
 __all__ = [
     "OpenCVDistortion",
@@ -100,7 +100,7 @@ class NotRepresentableError(ValueError):
 
 
 def _coef(value, name: str) -> float:
-    return _finite_real(value, f"distortion coefficient {name}")
+    return finite_real(value, f"distortion coefficient {name}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -265,14 +265,14 @@ class BrownDistortion:
 
     def distort(self, xy_reduced_mm, interior=None, *, tol: float = INVERSION_TOL_MM, max_iter: int = INVERSION_MAX_ITER) -> np.ndarray:
         """Ideal reduced photo coordinates (..., 2) mm -> distorted (iterative for ``correction``)."""
-        xy = _as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
+        xy = as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
         if self.form == "forward":
             return self._forward_map(xy)[0]
         return _newton_invert(self._correction_map, xy, xy, tol, max_iter, "distort (Brown correction form)")
 
     def undistort(self, xy_reduced_mm, interior=None, *, tol: float = INVERSION_TOL_MM, max_iter: int = INVERSION_MAX_ITER) -> np.ndarray:
         """Distorted reduced photo coordinates (..., 2) mm -> ideal (iterative for ``forward``)."""
-        xy = _as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
+        xy = as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
         if self.form == "correction":
             return self._correction_map(xy)[0]
         return _newton_invert(self._forward_map, xy, xy, tol, max_iter, "undistort (Brown forward form)")
@@ -402,7 +402,7 @@ class OpenCVDistortion:
 
     def distort(self, xy_reduced_mm, interior, **kw) -> np.ndarray:
         """Ideal reduced photo coordinates (..., 2) mm, y up -> distorted, through OpenCV's formula."""
-        xy = _as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
+        xy = as_float_array(xy_reduced_mm, "xy_reduced_mm", (2,))
         f = _interior_f(interior)
         # straight from the OpenCV formula in normalised CV coordinates (y down)
         xn, yn = xy[..., 0] / f, -xy[..., 1] / f

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import rotations as _rot
 from .camera import BehindCameraError, Camera
-from .rotations import _as_float_array
+from ._arrays import as_float_array
 
 __all__ = [
     "projection_matrix",
@@ -100,7 +100,7 @@ def _homogeneous_projection(M, X):
 
 def dxy_dM(M, X_world) -> tuple[np.ndarray, np.ndarray]:
     """Reduced coordinates ``(x - x0, y - y0)`` ``(..., 2)`` and ``dxy_dM`` ``(..., 2, 12)`` (eq 9)."""
-    X = _as_float_array(X_world, "X_world", (3,))
+    X = as_float_array(X_world, "X_world", (3,))
     Xh, xy, lam = _homogeneous_projection(np.asarray(M, dtype=np.float64), X)
     J = np.zeros(xy.shape[:-1] + (2, 12))
     inv = 1.0 / lam
@@ -453,15 +453,15 @@ def jacobians_batch(
     coordinates.
     """
     sys_ = _rot.get(system)
-    pos = _as_float_array(positions, "positions", (3,))
-    rot = _as_float_array(rotations, f"rotations ({sys_.name})", (sys_.n_params,))
-    X = _as_float_array(X_world, "X_world", (3,))
+    pos = as_float_array(positions, "positions", (3,))
+    rot = as_float_array(rotations, f"rotations ({sys_.name})", (sys_.n_params,))
+    X = as_float_array(X_world, "X_world", (3,))
     if pos.ndim != 2 or rot.ndim != 2 or pos.shape[0] != rot.shape[0]:
         raise ValueError(f"positions (C, 3) and rotations (C, p) must agree, got {pos.shape} and {rot.shape}")
     if X.ndim != 2:
         raise ValueError(f"X_world must have shape (P, 3), got {X.shape}")
     C = pos.shape[0]
-    f = np.broadcast_to(_as_float_array(np.asarray(f, dtype=np.float64)[..., None], "f", (1,))[..., 0], (C,))
+    f = np.broadcast_to(as_float_array(np.asarray(f, dtype=np.float64)[..., None], "f", (1,))[..., 0], (C,))
     if np.any(f <= 0):
         raise ValueError(f"principal distance f must be > 0, got {f[f <= 0][:3].tolist()}")
     if cam_idx is None and pt_idx is None:
@@ -479,8 +479,8 @@ def jacobians_batch(
         _check_index_ranges(cam_idx, pt_idx, C, X.shape[0])
     if cam_idx.shape != pt_idx.shape:
         raise ValueError(f"cam_idx {cam_idx.shape} and pt_idx {pt_idx.shape} must have the same shape")
-    x0 = np.ascontiguousarray(np.broadcast_to(_as_float_array(x0, "x0", ()), (C,)))
-    y0 = np.ascontiguousarray(np.broadcast_to(_as_float_array(y0, "y0", ()), (C,)))
+    x0 = np.ascontiguousarray(np.broadcast_to(as_float_array(x0, "x0", ()), (C,)))
+    y0 = np.ascontiguousarray(np.broadcast_to(as_float_array(y0, "y0", ()), (C,)))
 
     R = sys_.matrix(rot)
     dR = sys_.d_matrix(rot)
@@ -529,7 +529,7 @@ def jacobians(camera: Camera, X_world):
     """
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a conventions.Camera, got {type(camera).__name__}")
-    X = _as_float_array(X_world, "X_world", (3,)).reshape(-1, 3)
+    X = as_float_array(X_world, "X_world", (3,)).reshape(-1, 3)
     e, i = camera.exterior, camera.interior
     n = X.shape[0]
     return jacobians_batch(

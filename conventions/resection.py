@@ -58,7 +58,7 @@ import numpy as np
 from . import rotations as _rot
 from .camera import BehindCameraError, Exterior, Interior
 from .matrix_model import jacobians_batch, projection_matrix
-from .rotations import _as_float_array
+from ._arrays import as_float_array
 
 __all__ = [
     "ResectionResult",
@@ -170,8 +170,8 @@ class ResectionResult:
 
 
 def _check_points(xy_photo, X_world) -> tuple[np.ndarray, np.ndarray]:
-    xy = _as_float_array(xy_photo, "xy_photo (mm)", (2,))
-    X = _as_float_array(X_world, "X_world", (3,))
+    xy = as_float_array(xy_photo, "xy_photo (mm)", (2,))
+    X = as_float_array(X_world, "X_world", (3,))
     if xy.ndim != 2 or X.ndim != 2:
         raise ValueError(f"xy_photo must be (N, 2) and X_world (N, 3), got shapes {xy.shape} and {X.shape}")
     if xy.shape[0] != X.shape[0]:
@@ -2651,8 +2651,8 @@ def resect_batch(
     ``rotations``, ``covariance``, ``sigma0``, ``converged``...) and, on indexing or iteration, one
     :class:`ResectionResult` per image in image order.
     """
-    xy = _as_float_array(xy_photo, "xy_photo (mm)", (2,))
-    X = _as_float_array(X_world, "X_world", (3,))
+    xy = as_float_array(xy_photo, "xy_photo (mm)", (2,))
+    X = as_float_array(X_world, "X_world", (3,))
     if xy.ndim != 2 or X.ndim != 2 or xy.shape[0] != X.shape[0]:
         raise ValueError(f"xy_photo (K, 2) and X_world (K, 3) must pair up, got {xy.shape} and {X.shape}")
     cam_idx = np.asarray(cam_idx)

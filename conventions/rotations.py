@@ -31,6 +31,8 @@ from typing import Callable
 
 import numpy as np
 
+from ._arrays import as_float_array
+
 __all__ = [
     "RotationSystem",
     "GimbalLockError",
@@ -65,32 +67,13 @@ class GimbalLockError(ValueError):
 # validation helpers
 
 
-def _as_float_array(x, name: str, trailing: tuple[int, ...]) -> np.ndarray:
-    """Coerce to float64 and check the trailing shape and finiteness, naming ``name``."""
-    try:
-        a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be an array of numbers, got {type(x).__name__}") from exc
-    if a.ndim < len(trailing) or a.shape[a.ndim - len(trailing):] != trailing:
-        want = "(..., " + ", ".join(str(t) for t in trailing) + ")"
-        raise ValueError(f"{name} must have shape {want}, got shape {a.shape}")
-    # a sum of finite values is finite unless it overflows; only then (or for a NaN / inf) is
-    # the element-wise test needed (it allocates a mask: ~3x the time of the sum on large arrays)
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = np.sum(a)
-    if not np.isfinite(total) and not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"{name} contains a non-finite value {float(a[tuple(bad)])!r} at index {tuple(int(i) for i in bad)}")
-    return a
-
-
 def check_rotation_matrix(R, name: str = "R", tol: float = ORTHONORMAL_TOL) -> np.ndarray:
     """Return ``R`` as float64 ``(..., 3, 3)`` after checking it is a proper rotation.
 
     Raises ``ValueError`` naming the worst deviation from ``R^T R = I`` or a determinant of -1
     (a reflection, e.g. an axis flip left in by mistake).
     """
-    R = _as_float_array(R, name, (3, 3))
+    R = as_float_array(R, name, (3, 3))
     dev = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
     if np.any(dev > tol):
         i = np.unravel_index(np.argmax(dev), dev.shape) if dev.ndim else ()
@@ -190,11 +173,11 @@ class RotationSystem:
 
     def matrix(self, p) -> np.ndarray:
         """``R`` from parameters ``p`` of shape ``(..., n)``."""
-        return self._matrix(_as_float_array(p, f"{self.name} parameters", (self.n_params,)))
+        return self._matrix(as_float_array(p, f"{self.name} parameters", (self.n_params,)))
 
     def d_matrix(self, p) -> np.ndarray:
         """``dR/dp`` of shape ``(..., n, 3, 3)``."""
-        return self._d_matrix(_as_float_array(p, f"{self.name} parameters", (self.n_params,)))
+        return self._d_matrix(as_float_array(p, f"{self.name} parameters", (self.n_params,)))
 
     def from_matrix(self, R, **kwargs) -> np.ndarray:
         """Parameters ``(..., n)`` from a proper rotation ``R`` of shape ``(..., 3, 3)``."""
@@ -363,13 +346,13 @@ register(
 
 def quaternion_wxyz_from_xyzw(q) -> np.ndarray:
     """Reorder ``(..., 4)`` quaternions from x, y, z, w (Eigen, pycolmap, scipy) to w, x, y, z."""
-    q = _as_float_array(q, "quaternion (x, y, z, w)", (4,))
+    q = as_float_array(q, "quaternion (x, y, z, w)", (4,))
     return np.concatenate([q[..., 3:], q[..., :3]], axis=-1)
 
 
 def quaternion_xyzw_from_wxyz(q) -> np.ndarray:
     """Reorder ``(..., 4)`` quaternions from w, x, y, z (COLMAP images.txt, GTSAM) to x, y, z, w."""
-    q = _as_float_array(q, "quaternion (w, x, y, z)", (4,))
+    q = as_float_array(q, "quaternion (w, x, y, z)", (4,))
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
 
 

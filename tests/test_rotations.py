@@ -276,12 +276,12 @@ def test_register_refuses_duplicates():
 
 
 def test_finite_check_names_the_bad_value_and_accepts_a_sum_that_overflows():
-    from conventions.rotations import _as_float_array
+    from conventions._arrays import as_float_array
 
     big = np.full((4, 3), 1e308)  # finite values whose sum overflows: accepted
-    assert _as_float_array(big, "X", (3,)) is not None
+    assert as_float_array(big, "X", (3,)) is not None
     for bad, where in ((np.nan, (2, 1)), (np.inf, (0, 2)), (-np.inf, (3, 0))):
         a = np.ones((4, 3))
         a[where] = bad
         with pytest.raises(ValueError, match=rf"X contains a non-finite value {bad!r} at index \({where[0]}, {where[1]}\)"):
-            _as_float_array(a, "X", (3,))
+            as_float_array(a, "X", (3,))

@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import Exterior
-from ..rotations import _as_float_array, check_rotation_matrix
+from .._arrays import as_float_array
+from ..rotations import check_rotation_matrix
 
 #: The axis flip between the PG camera frame (y up, z back) and the CV frame (y down, z forward).
 F = np.diag([1.0, -1.0, -1.0])
@@ -27,7 +28,7 @@ def origin_offset(origin) -> np.ndarray:
     """Validate an optional object-space origin shift (``None`` -> zeros)."""
     if origin is None:
         return np.zeros(3)
-    o = _as_float_array(origin, "origin", (3,))
+    o = as_float_array(origin, "origin", (3,))
     if o.shape != (3,):
         raise ValueError(f"origin must have shape (3,), got {o.shape}")
     return o
@@ -44,6 +45,6 @@ def exterior_from_cam_from_world_cv(R_cam_from_world, t, system: str, origin=Non
     R_cv = check_rotation_matrix(R_cam_from_world, name)
     if R_cv.shape != (3, 3):
         raise ValueError(f"{name} must be a single (3, 3) rotation, got shape {R_cv.shape}")
-    t = _as_float_array(t, "translation t", (3,)).reshape(3)
+    t = as_float_array(t, "translation t", (3,)).reshape(3)
     C = -R_cv.T @ t + origin_offset(origin)
     return Exterior.from_matrix(C, R_cv.T @ F, system)

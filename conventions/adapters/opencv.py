@@ -13,7 +13,7 @@ import numpy as np
 from .. import rotations as _rot
 from ..camera import Camera, Interior
 from ..distortion import BrownDistortion, OpenCVDistortion
-from ..rotations import _as_float_array
+from .._arrays import as_float_array
 from . import cam_from_world_cv, exterior_from_cam_from_world_cv
 
 __all__ = ["to_opencv", "from_opencv", "opencv_distortion"]
@@ -42,7 +42,7 @@ def opencv_distortion(interior: Interior) -> OpenCVDistortion:
 
 
 def _interior_from_K(K, dist, *, pixel_size, width, height, convention: str) -> Interior:
-    K = _as_float_array(K, "K", (3, 3))
+    K = as_float_array(K, "K", (3, 3))
     if K.shape != (3, 3):
         raise ValueError(f"K must have shape (3, 3), got {K.shape}")
     if not np.allclose(K[2], [0.0, 0.0, 1.0], rtol=0, atol=1e-12):
@@ -64,7 +64,7 @@ def _interior_from_K(K, dist, *, pixel_size, width, height, convention: str) -> 
         )
     distortion = None
     if dist is not None:
-        d = _as_float_array(dist, "dist", (np.asarray(dist).shape[-1] if np.ndim(dist) else 1,)).ravel()
+        d = as_float_array(dist, "dist", (np.asarray(dist).shape[-1] if np.ndim(dist) else 1,)).ravel()
         if np.any(d != 0.0):
             distortion = OpenCVDistortion.from_array(d)  # raises naming k4..k6, s1..s4, tau if non-zero
     probe = Interior(1.0, pixel_size=pixel_size, width=width, height=height)
@@ -95,9 +95,9 @@ def from_opencv(K, dist, rvec, tvec, *, pixel_size, width, height, system: str =
     """
     _rot.get(system)
     interior = _interior_from_K(K, dist, pixel_size=pixel_size, width=width, height=height, convention="opencv")
-    rvec = _as_float_array(rvec, "rvec", (np.asarray(rvec).shape[-1] if np.ndim(rvec) else 1,)).ravel()
+    rvec = as_float_array(rvec, "rvec", (np.asarray(rvec).shape[-1] if np.ndim(rvec) else 1,)).ravel()
     if rvec.shape != (3,):
         raise ValueError(f"rvec must hold 3 numbers, got shape {rvec.shape}")
     R_cv = _rot.get("axis-angle").matrix(rvec)
-    tvec = _as_float_array(np.asarray(tvec, dtype=float).ravel(), "tvec", (3,))
+    tvec = as_float_array(np.asarray(tvec, dtype=float).ravel(), "tvec", (3,))
     return Camera(interior, exterior_from_cam_from_world_cv(R_cv, tvec, system, origin))
