@@ -419,6 +419,7 @@ def jacobians_batch(
     y0=0.0,
     with_interior: bool = False,
     out=None,
+    backend: str = "numba",
 ):
     """All observation blocks of many cameras at once.
 
@@ -444,6 +445,9 @@ def jacobians_batch(
     B : ``(K, 2, 3)`` d(x, y)/d(X, Y, Z).
     Ci : ``(K, 2, 3)`` d(x, y)/d(f, x0, y0), only when ``with_interior``.
 
+    ``backend="numpy"`` evaluates the same observation blocks with the pure NumPy reference
+    :func:`_observation_blocks_numpy` (no compiled code), for a solver's reference path.
+
     The per-camera quantities (M, dM_dparams) are formed with NumPy; the per-observation part
     runs in one fused numba kernel (:func:`_observation_blocks_kernel`, parallel over chunks from
     ``PARALLEL_MIN_OBSERVATIONS`` observations on, serial below; into ``out`` buffers of such
@@ -452,6 +456,8 @@ def jacobians_batch(
     ``K R^T (X - Xs)`` (:func:`_centred_blocks`), which keeps full precision for UTM-sized
     coordinates.
     """
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     sys_ = _rot.get(system)
     pos = as_float_array(positions, "positions", (3,))
     rot = as_float_array(rotations, f"rotations ({sys_.name})", (sys_.n_params,))
@@ -475,7 +481,7 @@ def jacobians_batch(
     for name, idx in (("cam_idx", cam_idx), ("pt_idx", pt_idx)):
         if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
             raise TypeError(f"{name} must be a 1-D integer array, got dtype {idx.dtype} shape {idx.shape}")
-    if _numba is None:  # the fused kernel checks the index ranges in its own pass
+    if backend == "numpy":  # the fused kernel checks the index ranges in its own pass
         _check_index_ranges(cam_idx, pt_idx, C, X.shape[0])
     if cam_idx.shape != pt_idx.shape:
         raise ValueError(f"cam_idx {cam_idx.shape} and pt_idx {pt_idx.shape} must have the same shape")
@@ -487,7 +493,7 @@ def jacobians_batch(
     M = projection_matrix(f, pos, R)  # (C, 3, 4)
     dM = dM_dparams(f, pos, R, dR)  # (C, 12, 3 + p)
     K, P = cam_idx.shape[0], dM.shape[-1]
-    if _numba is not None:
+    if backend == "numba":
         xy, A, B = _check_out(out, K, P) if out is not None else (
             _empty_aligned((K, 2)), _empty_aligned((K, 2, P)), _empty_aligned((K, 2, 3)))
         args = (_camera_table(M, dM, pos, x0, y0), sys_.n_params, np.ascontiguousarray(X),
@@ -508,7 +514,7 @@ def jacobians_batch(
             _homogeneous_projection(M[cam_idx], X[pt_idx])
             raise BehindCameraError(f"observation {bad} has lambda = Zbar >= 0")  # pragma: no cover
         xy_red = xy - np.stack([x0[cam_idx], y0[cam_idx]], axis=-1) if with_interior else None
-    else:  # pragma: no cover
+    else:
         xy_red, A, B = _observation_blocks_numpy(M, dM, pos, X, cam_idx, pt_idx)
         xy = xy_red + np.stack([x0[cam_idx], y0[cam_idx]], axis=-1)
         if out is not None:

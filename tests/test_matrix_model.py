@@ -381,3 +381,30 @@ def test_kernel_scalar_form_for_a_one_parameter_system(K):
     xp = mm.jacobians_batch(100.0, pos, kappa + h, s, X, ci, pi)[0]
     xm = mm.jacobians_batch(100.0, pos, kappa - h, s, X, ci, pi)[0]
     np.testing.assert_allclose(A[:, :, 3], (xp - xm) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("system", ["phi-omega-kappa", "axis-angle", "quaternion"])
+def test_numpy_backend_is_the_reference_path_and_agrees_with_the_kernel(system, monkeypatch):
+    rng = np.random.default_rng(61)
+    pos, X, ci, pi = random_block(rng, utm=True)
+    s = rot.get(system)
+    rots = np.stack([s.from_matrix(rot.get("phi-omega-kappa").matrix([rng.uniform(-.2, .2), rng.uniform(-.2, .2), rng.uniform(-3, 3)]))
+                     for _ in range(pos.shape[0])])
+    f = rng.uniform(50, 150, pos.shape[0])
+    x0, y0 = rng.uniform(-0.2, 0.2, pos.shape[0]), rng.uniform(-0.2, 0.2, pos.shape[0])
+    kernel = mm.jacobians_batch(f, pos, rots, system, X, ci, pi, x0=x0, y0=y0, with_interior=True)
+    calls = []
+    real = mm._observation_blocks_numpy
+    monkeypatch.setattr(mm, "_observation_blocks_numpy", lambda *a: calls.append(1) or real(*a))
+    ref = mm.jacobians_batch(f, pos, rots, system, X, ci, pi, x0=x0, y0=y0, with_interior=True, backend="numpy")
+    assert calls == [1]  # the NumPy reference evaluated the blocks, not the kernel
+    np.testing.assert_allclose(ref[0], kernel[0], rtol=0, atol=1e-12)
+    for r, k in zip(ref[1:], kernel[1:]):
+        assert row_rel(r, k) < 1e-13
+    out = tuple(np.full_like(a, np.nan) for a in ref[:3])
+    got = mm.jacobians_batch(f, pos, rots, system, X, ci, pi, x0=x0, y0=y0, out=out, backend="numpy")
+    assert all(g is o for g, o in zip(got, out)) and all(np.array_equal(g, r) for g, r in zip(got, ref[:3]))
+    with pytest.raises(ValueError, match="backend must be 'numba' or 'numpy', got 'cuda'"):
+        mm.jacobians_batch(f, pos, rots, system, X, ci, pi, backend="cuda")
+    with pytest.raises(ValueError, match=r"pt_idx out of range \[0, "):
+        mm.jacobians_batch(f, pos, rots, system, X, ci, pi + X.shape[0], backend="numpy")
