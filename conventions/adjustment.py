@@ -41,8 +41,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import rotations as _rot
-from .blocks import Block, _project_batch
-from .camera import Camera, Exterior
+from . import interior as _interior
+from .blocks import Block
+from .camera import Camera, Exterior, project_observations
 from .matrix_model import jacobians_batch
 
 __all__ = ["adjust", "AdjustmentResult", "AdjustmentError", "LOSSES", "INTERIOR_PARAMS"]
@@ -670,7 +671,8 @@ def adjust(
         Zbar = np.einsum("kj,kj->k", R_[cam_idx][:, :, 2], d)
         if not np.all(Zbar < 0) or not np.all(np.isfinite(Zbar)):
             return None
-        v = _project_batch(f_, x0_, y0_, pos_, R_, X_, cam_idx, pt_idx) - xy_obs
+        v = project_observations(_interior.PINHOLE, np.stack([f_, x0_, y0_], -1), pos_, R_, X_, cam_idx, pt_idx,
+                                 require_in_front=False) - xy_obs
         s = np.einsum("ki,ki->k", v, v) * w_img
         rho, drho = _loss(s, loss, loss_scale)
         cost = 0.5 * rho.sum()

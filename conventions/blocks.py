@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from . import rotations as _rot
-from .camera import Camera, Exterior, Interior
+from .camera import Camera, Exterior, Interior, project_observations
 from ._arrays import as_float_array
 
 __all__ = ["BlockOptions", "Block", "BlockTruth", "make_block", "KINDS", "PLACEMENTS"]
@@ -395,13 +395,10 @@ class Block:
         return np.stack([c.exterior.R for c in self.cameras])
 
     def project(self, X_world=None) -> np.ndarray:
-        """(K, 2) photo coordinates (mm) of the observations predicted from the current state.
-
-        Distortion of the interiors is ignored (synthetic blocks have none).
-        """
+        """(K, 2) photo coordinates (mm) of the observations predicted from the current state,
+        each through its camera's interior model (lens distortion included)."""
         X = self.X_world if X_world is None else as_float_array(X_world, "X_world", (3,))
-        f, x0, y0 = (np.array([getattr(c.interior, a) for c in self.cameras]) for a in ("f", "x0", "y0"))
-        return _project_batch(f, x0, y0, self.positions(), self.R_world_from_cam(), X, self.cam_idx, self.pt_idx)
+        return _project_cameras(self.cameras, self.positions(), self.R_world_from_cam(), X, self.cam_idx, self.pt_idx)
 
     def uv_pixel(self, convention: str = "opencv") -> np.ndarray:
         """(K, 2) the measured observations in pixels of ``convention`` ("opencv" or "colmap")."""
@@ -569,13 +566,17 @@ class Block:
 # kernels
 
 
-def _project_batch(f, x0, y0, positions, R_world_from_cam, X_world, cam_idx, pt_idx) -> np.ndarray:
-    """Collinearity for observation lists: ``x = x0 - f Xbar / Zbar``, ``(Xbar, Ybar, Zbar) =
-    R^T (X - Xs)`` (the same formula as :meth:`conventions.Camera.project`), (K, 2) mm."""
-    d = X_world[pt_idx] - positions[cam_idx]
-    Xc = np.einsum("kji,kj->ki", R_world_from_cam[cam_idx], d)
-    xy = -f[cam_idx, None] * Xc[:, :2] / Xc[:, 2:3]
-    return xy + np.stack([x0[cam_idx], y0[cam_idx]], axis=-1)
+def _project_cameras(cameras, positions, R_world_from_cam, X_world, cam_idx, pt_idx) -> np.ndarray:
+    """Observation lists through each camera's interior model, (K, 2) mm (one call per model)."""
+    models = [c.interior.model for c in cameras]
+    out = np.empty((len(cam_idx), 2))
+    for model in {m.name: m for m in models}.values():
+        cams = np.array([m is model for m in models])
+        params = np.zeros((len(cameras), model.n_params))
+        params[cams] = np.stack([c.interior.params for c, m in zip(cameras, models) if m is model])
+        obs = cams[cam_idx]
+        out[obs] = project_observations(model, params, positions, R_world_from_cam, X_world, cam_idx[obs], pt_idx[obs])
+    return out
 
 
 def _surface(rng: np.random.Generator, relief: float, extent: np.ndarray):
@@ -798,10 +799,7 @@ def make_block(options: BlockOptions | None = None, **overrides) -> Block:
 
     rot = _rot.from_matrix(opt.system, R)
     cams = tuple(Camera(interiors[i], Exterior(pos[i], rot[i], opt.system)) for i in range(C))
-    f = np.array([c.f for c in interiors])
-    x0 = np.array([c.x0 for c in interiors])
-    y0 = np.array([c.y0 for c in interiors])
-    xy_true = _project_batch(f, x0, y0, pos, R, X, cam_idx, pt_idx)
+    xy_true = _project_cameras(cams, pos, R, X, cam_idx, pt_idx)
 
     # noise and gross errors
     sigma = opt.sigma_xy_mm

@@ -22,10 +22,14 @@ from typing import Any
 
 import numpy as np
 
+from . import interior as _interior
 from . import rotations as _rot
 from ._arrays import as_float_array, finite_real, pixel_count, positive
 
-__all__ = ["Interior", "Exterior", "Camera", "PIXEL_CONVENTIONS", "BehindCameraError"]
+__all__ = [
+    "Interior", "Exterior", "Camera", "PIXEL_CONVENTIONS", "BehindCameraError",
+    "image_space", "normalised_rays", "project", "project_observations",
+]
 
 #: Offset (px) of the pixel origin from the top-left corner of the image, per convention.
 PIXEL_CONVENTIONS = {"opencv": 0.5, "colmap": 0.0}
@@ -56,6 +60,10 @@ class Interior:
     pixel_size : pixel pitch, mm per pixel (square pixels); needed for pixel coordinates.
     width, height : image size in pixels; needed for pixel coordinates.
     distortion : lens distortion model (see ``conventions.distortion``), or None.
+
+    The interior model (:mod:`conventions.interior`) follows from ``distortion``: ``model`` is
+    its registry entry and ``params`` the parameter vector in the model's order
+    (``f, x0, y0`` then the lens coefficients).
     """
 
     f: float
@@ -76,6 +84,25 @@ class Interior:
             object.__setattr__(self, "width", pixel_count(self.width, "width"))
         if self.height is not None:
             object.__setattr__(self, "height", pixel_count(self.height, "height"))
+        _interior.model_of(self.distortion)  # a TypeError naming a value that is no distortion model
+
+    @property
+    def model(self) -> _interior.InteriorModel:
+        """The interior model of this camera (``pinhole`` when there is no distortion)."""
+        return _interior.model_of(self.distortion)
+
+    @property
+    def params(self) -> np.ndarray:
+        """The parameter vector of :attr:`model`, ``(q,)``, in ``model.params`` order."""
+        return self.model.params_of(self)
+
+    def with_params(self, params) -> "Interior":
+        """A copy whose model parameters are ``params`` (same model, pixel pitch and size)."""
+        m = self.model
+        p = as_float_array(params, f"{m.name} parameters", (m.n_params,))
+        if p.shape != (m.n_params,):
+            raise ValueError(f"{m.name} takes {m.n_params} parameters {m.params}, got shape {p.shape}")
+        return replace(self, f=float(p[0]), x0=float(p[1]), y0=float(p[2]), distortion=m.distortion_of(p))
 
     # -- pixel frames -------------------------------------------------------------------------
 
@@ -214,30 +241,19 @@ class Camera:
     def image_space(self, X_world) -> np.ndarray:
         """``(Xbar, Ybar, Zbar) = R^T (X - Xs)``, ``(..., 3)``: the point in the PG camera frame."""
         X = as_float_array(X_world, "X_world", (3,))
-        return (X - self.exterior.position) @ self.exterior.R  # row-vector form of R^T (X - Xs)
+        return image_space(self.exterior.position, self.exterior.R, X)
 
     def project(self, X_world, *, distort: bool = True) -> np.ndarray:
         """Collinearity: object points ``(..., 3)`` -> photo coordinates ``(..., 2)``, mm, y up.
 
         Raises :class:`BehindCameraError` (a ``ValueError``) naming the points with
-        ``Zbar >= 0`` (behind the camera or on its principal plane). Lens distortion of the
-        interior is applied when present and ``distort`` is true.
+        ``Zbar >= 0`` (behind the camera or on its principal plane). The interior's model
+        (lens distortion included) is applied; ``distort=False`` projects with its pinhole part.
         """
-        Xc = self.image_space(X_world)
-        Zbar = Xc[..., 2]
-        bad = ~(Zbar < 0)
-        if np.any(bad):
-            idx = [tuple(int(i) for i in k) if len(k) != 1 else int(k[0]) for k in np.argwhere(bad)[:5]]
-            raise BehindCameraError(
-                f"{int(bad.sum())} object point(s) are behind the camera or on its principal plane "
-                f"(Zbar >= 0), first at index {idx}; Zbar = {Zbar[bad][:5].tolist()}"
-            )
-        f = self.interior.f
-        xy = -f * Xc[..., :2] / Zbar[..., None]
-        dist = self.interior.distortion
-        if distort and dist is not None:
-            xy = dist.distort(xy, self.interior)
-        return xy + np.array([self.interior.x0, self.interior.y0])
+        i = self.interior
+        model = i.model if distort else _interior.PINHOLE
+        n = normalised_rays(self.image_space(X_world), what="object point(s)")
+        return model.project(n, model.params_of(i) if distort else np.array([i.f, i.x0, i.y0]))
 
     def project_pixels(self, X_world, convention: str = "opencv", *, distort: bool = True) -> np.ndarray:
         """Object points -> pixels of ``convention`` (``"opencv"`` or ``"colmap"``)."""
@@ -256,3 +272,62 @@ class Camera:
     def position(self) -> np.ndarray:
         """Projection centre ``(Xs, Ys, Zs)``."""
         return self.exterior.position
+
+
+# --------------------------------------------------------------------------------------------
+# the one projection: every module that projects object points calls these
+
+
+def image_space(positions, R_world_from_cam, X_world) -> np.ndarray:
+    """``R^T (X - Xs)`` batched over leading dimensions: the points in the PG camera frame.
+
+    positions ``(..., 3)``, R_world_from_cam ``(..., 3, 3)``, X_world ``(..., 3)``, broadcast
+    against each other; returns ``(..., 3)`` (Xbar, Ybar, Zbar), Zbar < 0 in front of the camera.
+    """
+    d = np.asarray(X_world, dtype=np.float64) - positions
+    R = np.asarray(R_world_from_cam, dtype=np.float64)
+    if R.ndim == 2:
+        return d @ R  # row-vector form of R^T d
+    return np.einsum("...ji,...j->...i", R, d)
+
+
+def normalised_rays(X_cam, *, what: str = "observation(s)", require_in_front: bool = True) -> np.ndarray:
+    """``n = (Xbar, Ybar) / (-Zbar)`` ``(..., 2)``; :class:`BehindCameraError` where ``Zbar >= 0``.
+
+    ``require_in_front=False`` is for a solver that evaluates trial states and rejects them
+    itself: the rays of points behind the camera are then returned as computed.
+    """
+    Zbar = X_cam[..., 2]
+    bad = ~(Zbar < 0)
+    if require_in_front and np.any(bad):
+        idx = [tuple(int(i) for i in k) if len(k) != 1 else int(k[0]) for k in np.argwhere(bad)[:5]]
+        raise BehindCameraError(
+            f"{int(bad.sum())} {what} are behind the camera or on its principal plane "
+            f"(Zbar >= 0), first at index {idx}; Zbar = {Zbar[bad][:5].tolist()}"
+        )
+    return X_cam[..., :2] / -Zbar[..., None]
+
+
+def project(model, interior_params, positions, R_world_from_cam, X_world, *, require_in_front: bool = True) -> np.ndarray:
+    """Object points -> photo coordinates (mm, y up) through the interior ``model``.
+
+    Every argument is batched over broadcastable leading dimensions: interior_params
+    ``(..., q)`` in ``model.params`` order, positions ``(..., 3)``, R_world_from_cam
+    ``(..., 3, 3)``, X_world ``(..., 3)``. Raises :class:`BehindCameraError` naming the points
+    with ``Zbar >= 0`` (unless ``require_in_front=False``, see :func:`normalised_rays`).
+    """
+    model = _interior.get(model)
+    X_cam = image_space(positions, R_world_from_cam, X_world)
+    return model.project(normalised_rays(X_cam, require_in_front=require_in_front), interior_params)
+
+
+def project_observations(model, interior_params, positions, R_world_from_cam, X_world, cam_idx, pt_idx, *,
+                         require_in_front: bool = True) -> np.ndarray:
+    """:func:`project` for observation lists: camera ``cam_idx[k]`` sees point ``pt_idx[k]``.
+
+    interior_params ``(C, q)``, positions ``(C, 3)``, R_world_from_cam ``(C, 3, 3)``, X_world
+    ``(P, 3)``, cam_idx / pt_idx ``(K,)``; returns ``(K, 2)`` mm.
+    """
+    params = np.asarray(interior_params, dtype=np.float64)
+    return project(model, params[cam_idx], positions[cam_idx], R_world_from_cam[cam_idx], X_world[pt_idx],
+                   require_in_front=require_in_front)

@@ -526,19 +526,30 @@ def jacobians_batch(
     return xy, A, B
 
 
-def jacobians(camera: Camera, X_world):
-    """``(xy, A, B)`` of one camera (API contract).
+def jacobians(camera: Camera, X_world, *, with_interior: bool = False):
+    """``(xy, A, B)`` of one camera (API contract), through the camera's interior model.
 
-    xy : ``(N, 2)`` photo coordinates, mm (no distortion).
+    xy : ``(N, 2)`` photo coordinates, mm, lens distortion included (``Camera.project``).
     A : ``(N, 2, 3 + p)`` d(x, y)/d(Xs, Ys, Zs, rotation params in the exterior's system order).
     B : ``(N, 2, 3)`` d(x, y)/d(X, Y, Z).
+    C : ``(N, 2, q)`` d(x, y)/d(interior params in ``camera.interior.model.params`` order), only
+        when ``with_interior``.
+
+    The matrix model gives the pinhole part (eq 8, ``dxy_dM . dM_dparams``); a lens model
+    enters by the chain rule through its ray Jacobian: with ``xy = g(n, c)`` and the pinhole
+    ``(x, y) - (x0, y0) = f n``, ``A = dg/dn . A_pinhole / f`` (likewise B).
     """
     if not isinstance(camera, Camera):
         raise TypeError(f"camera must be a conventions.Camera, got {type(camera).__name__}")
     X = as_float_array(X_world, "X_world", (3,)).reshape(-1, 3)
     e, i = camera.exterior, camera.interior
     n = X.shape[0]
-    return jacobians_batch(
+    xy, A, B, Ci = jacobians_batch(
         i.f, e.position[None], e.rotation[None], e.system, X,
-        np.zeros(n, dtype=np.intp), np.arange(n), x0=i.x0, y0=i.y0,
+        np.zeros(n, dtype=np.intp), np.arange(n), x0=i.x0, y0=i.y0, with_interior=True,
     )
+    model = i.model
+    if model.coefficients:  # a lens model: chain its ray Jacobian onto the pinhole blocks
+        xy, dxy_dn, Ci = model.project_with_jac((xy - [i.x0, i.y0]) / i.f, model.params_of(i))
+        A, B = dxy_dn @ (A / i.f), dxy_dn @ (B / i.f)
+    return (xy, A, B, Ci) if with_interior else (xy, A, B)

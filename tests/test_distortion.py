@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from conventions import Camera, Exterior, Interior
+from conventions.interior.brown import brown_polynomial as _brown_poly
 from conventions.distortion import (
-    INVERSION_TOL_MM, BrownDistortion, NotRepresentableError, OpenCVDistortion, _brown_poly, distortion_from_dict, fit,
+    INVERSION_TOL_MM, BrownDistortion, NotRepresentableError, OpenCVDistortion, distortion_from_dict, fit,
     image_grid_reduced_mm,
 )
 

@@ -118,12 +118,10 @@ def test_bad_options(scene):
 
 
 def test_distorted_interior_is_refused(scene):
-    class _D:
-        def distort(self, xy, interior):
-            return xy
+    from conventions.distortion import OpenCVDistortion
 
     with pytest.raises(ValueError, match="correct the observations for lens distortion first"):
-        resect(scene.xy_photo, scene.X_world, Interior(35.0, distortion=_D()))
+        resect(scene.xy_photo, scene.X_world, Interior(35.0, distortion=OpenCVDistortion(k1=-0.1)))
 
 
 def test_inputs_not_modified(scene):
