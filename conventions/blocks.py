@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from . import rotations as _rot
-from .camera import Camera, Exterior, Interior, project_observations
+from .camera import Camera, Exterior, Interior, image_space, normalised_rays, project_observations
 from ._arrays import as_float_array
 
 __all__ = ["BlockOptions", "Block", "BlockTruth", "make_block", "KINDS", "PLACEMENTS"]
@@ -750,43 +750,8 @@ def make_block(options: BlockOptions | None = None, **overrides) -> Block:
     n_pts = max(int(rng.poisson(density * np.prod(hi - lo))), 1)
     XY = rng.uniform(lo, hi, (n_pts, 2))
     X = np.concatenate([XY, height(XY[:, 0], XY[:, 1])[:, None]], axis=1)
-
-    # visibility: candidates by footprint (KD-tree on XY), then the exact sensor test
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(XY)
-    zmin, zmax = -opt.terrain_relief, opt.terrain_relief
-    cam_list, pt_list = [], []
-    for i in range(C):
-        fp = _footprint_candidates(interiors[i], pos[i], R[i], zmin, zmax)
-        cand = np.arange(n_pts) if fp is None else np.asarray(tree.query_ball_point(fp[0], fp[1] * 1.01), dtype=np.intp)
-        if cand.size == 0:
-            continue
-        Xc = (X[cand] - pos[i]) @ R[i]
-        ok = Xc[:, 2] < 0
-        inn = interiors[i]
-        xy = -inn.f * Xc[:, :2] / np.where(ok, Xc[:, 2], -1.0)[:, None]
-        hw = inn.width * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
-        hh = inn.height * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
-        xy = xy + [inn.x0, inn.y0]
-        ok &= (np.abs(xy[:, 0]) <= hw) & (np.abs(xy[:, 1]) <= hh)
-        cam_list.append(np.full(int(ok.sum()), i, dtype=np.intp))
-        pt_list.append(cand[ok])
-    cam_idx = np.concatenate(cam_list) if cam_list else np.zeros(0, dtype=np.intp)
-    pt_idx = np.concatenate(pt_list) if pt_list else np.zeros(0, dtype=np.intp)
-    views = np.bincount(pt_idx, minlength=n_pts)
-    # rays from one projection centre do not intersect: a point also needs two distinct stations
-    # (the cameras of an oblique rig, or the rolled images of a close-range station, share one)
-    _, station = np.unique(pos, axis=0, return_inverse=True)
-    station = station.ravel()
-    pairs = np.unique(pt_idx.astype(np.int64) * C + station[cam_idx])
-    n_stations = np.bincount((pairs // C).astype(np.intp), minlength=n_pts)
-    keep_pt = (views >= opt.min_views) & (n_stations >= 2)
-    keep_obs = keep_pt[pt_idx]
-    cam_idx, pt_idx = cam_idx[keep_obs], pt_idx[keep_obs]
-    new_id = np.cumsum(keep_pt) - 1
-    pt_idx = new_id[pt_idx]
-    X = X[keep_pt]
+    cam_idx, pt_idx = _visible(opt, interiors, pos, R, X)
+    cam_idx, pt_idx, X = _intersecting(opt, pos, X, cam_idx, pt_idx)
     per_cam = np.bincount(cam_idx, minlength=C)
     if np.any(per_cam < 3):
         bad = np.flatnonzero(per_cam < 3)
@@ -800,26 +765,93 @@ def make_block(options: BlockOptions | None = None, **overrides) -> Block:
     rot = _rot.from_matrix(opt.system, R)
     cams = tuple(Camera(interiors[i], Exterior(pos[i], rot[i], opt.system)) for i in range(C))
     xy_true = _project_cameras(cams, pos, R, X, cam_idx, pt_idx)
+    xy, outlier = _observe(opt, rng, xy_true)
+    control = _control(opt, rng, X, pt_idx)
 
-    # noise and gross errors
+    prior_pos = prior_sig = None
+    if opt.camera_prior_sigma is not None:
+        prior_sig = np.broadcast_to(_sigma3(opt.camera_prior_sigma, "camera_prior_sigma", allow_zero=False), (C, 3)).copy()
+        prior_pos = pos + rng.normal(0.0, 1.0, (C, 3)) * prior_sig
+
+    truth = BlockTruth(cameras=cams, X_world=_readonly(X), xy_photo=_readonly(xy_true), outlier=_readonly(outlier))
     sigma = opt.sigma_xy_mm
-    xy = xy_true + rng.normal(0.0, 1.0, xy_true.shape) * sigma
-    K = xy.shape[0]
-    outlier = np.zeros(K, dtype=bool)
-    n_out = int(round(opt.gross_error_fraction * K))
+    return Block(
+        # a noise-free block keeps an a-priori sigma of 1 px (any positive weight would do)
+        cameras=cams, X_world=X, cam_idx=cam_idx, pt_idx=pt_idx, xy_photo=xy, sigma_xy=sigma if sigma > 0 else opt.pixel_size_mm,
+        **control, camera_prior_position=prior_pos, camera_prior_sigma=prior_sig, names=tuple(names), truth=truth,
+        options=opt,
+    )
+
+
+def _visible(opt: BlockOptions, interiors, pos, R_world_from_cam, X_world) -> tuple[np.ndarray, np.ndarray]:
+    """Observations ``(cam_idx, pt_idx)`` of the points in front of each camera, inside its
+    sensor less ``opt.border_px``: candidates by footprint (KD-tree on XY), then the sensor test."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(X_world[:, :2])
+    zmin, zmax = -opt.terrain_relief, opt.terrain_relief
+    cam_list, pt_list = [], []
+    for i, inn in enumerate(interiors):
+        fp = _footprint_candidates(inn, pos[i], R_world_from_cam[i], zmin, zmax)
+        cand = np.arange(len(X_world)) if fp is None else np.asarray(tree.query_ball_point(fp[0], fp[1] * 1.01), dtype=np.intp)
+        if cand.size == 0:
+            continue
+        Xc = image_space(pos[i], R_world_from_cam[i], X_world[cand])
+        ok = Xc[:, 2] < 0
+        # the sensor test of the points behind is masked by ``ok``; their rays are not used
+        xy = inn.model.project(normalised_rays(Xc, require_in_front=False), inn.params)
+        hw = inn.width * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
+        hh = inn.height * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
+        with np.errstate(invalid="ignore"):
+            ok &= (np.abs(xy[:, 0]) <= hw) & (np.abs(xy[:, 1]) <= hh)
+        cam_list.append(np.full(int(ok.sum()), i, dtype=np.intp))
+        pt_list.append(cand[ok])
+    if not cam_list:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    return np.concatenate(cam_list), np.concatenate(pt_list)
+
+
+def _intersecting(opt: BlockOptions, pos, X_world, cam_idx, pt_idx):
+    """Keep the points seen ``opt.min_views`` times from at least two distinct stations.
+
+    Rays from one projection centre do not intersect: a point also needs two distinct stations
+    (the cameras of an oblique rig, or the rolled images of a close-range station, share one).
+    Returns the kept observations, renumbered, and the kept points.
+    """
+    C, n_pts = len(pos), len(X_world)
+    views = np.bincount(pt_idx, minlength=n_pts)
+    _, station = np.unique(pos, axis=0, return_inverse=True)
+    station = station.ravel()
+    pairs = np.unique(pt_idx.astype(np.int64) * C + station[cam_idx])
+    n_stations = np.bincount((pairs // C).astype(np.intp), minlength=n_pts)
+    keep_pt = (views >= opt.min_views) & (n_stations >= 2)
+    keep_obs = keep_pt[pt_idx]
+    new_id = np.cumsum(keep_pt) - 1
+    return cam_idx[keep_obs], new_id[pt_idx[keep_obs]], X_world[keep_pt]
+
+
+def _observe(opt: BlockOptions, rng: np.random.Generator, xy_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Measured photo coordinates: ``xy_true`` plus Gaussian noise and the options' gross errors."""
+    xy = xy_true + rng.normal(0.0, 1.0, xy_true.shape) * opt.sigma_xy_mm
+    n_obs = xy.shape[0]
+    outlier = np.zeros(n_obs, dtype=bool)
+    n_out = int(round(opt.gross_error_fraction * n_obs))
     if n_out:
-        which = rng.choice(K, n_out, replace=False)
+        which = rng.choice(n_obs, n_out, replace=False)
         ang = rng.uniform(0, 2 * np.pi, n_out)
         size = opt.gross_error_size * (opt.pixel_size_mm if opt.noise_unit == "px" else 1.0)
         xy[which] += size * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         outlier[which] = True
+    return xy, outlier
 
-    # control and check points, among well-observed points
-    views = np.bincount(pt_idx, minlength=X.shape[0])
+
+def _control(opt: BlockOptions, rng: np.random.Generator, X_world: np.ndarray, pt_idx: np.ndarray) -> dict:
+    """Ground control and check points placed among the well-observed points (Block fields)."""
+    views = np.bincount(pt_idx, minlength=X_world.shape[0])
     cand = np.flatnonzero(views >= min(opt.gcp_min_views, views.max()))
     if cand.size < opt.n_gcp + opt.n_check:
-        cand = np.arange(X.shape[0])
-    XYc = X[cand, :2] - np.asarray(opt.utm_offset[:2], dtype=np.float64)
+        cand = np.arange(X_world.shape[0])
+    XYc = X_world[cand, :2] - np.asarray(opt.utm_offset[:2], dtype=np.float64)
     vis_lo, vis_hi = XYc.min(axis=0), XYc.max(axis=0)
     taken = np.zeros(cand.size, dtype=bool)
     g_local = _place(XYc, opt.n_gcp, opt.gcp_placement, vis_lo, vis_hi, taken)
@@ -828,18 +860,6 @@ def make_block(options: BlockOptions | None = None, **overrides) -> Block:
     gcp_idx, check_idx = cand[g_local], cand[q_local]
     gsig = _sigma3(opt.gcp_sigma, "gcp_sigma", allow_zero=True)
     gcp_sig = np.broadcast_to(gsig, (gcp_idx.size, 3)).copy()
-    gcp_X = X[gcp_idx] + (rng.normal(0.0, 1.0, (gcp_idx.size, 3)) * gcp_sig if opt.gcp_noise else 0.0)
-    check_X = X[check_idx].copy()
-
-    prior_pos = prior_sig = None
-    if opt.camera_prior_sigma is not None:
-        prior_sig = np.broadcast_to(_sigma3(opt.camera_prior_sigma, "camera_prior_sigma", allow_zero=False), (C, 3)).copy()
-        prior_pos = pos + rng.normal(0.0, 1.0, (C, 3)) * prior_sig
-
-    truth = BlockTruth(cameras=cams, X_world=_readonly(X), xy_photo=_readonly(xy_true), outlier=_readonly(outlier))
-    return Block(
-        # a noise-free block keeps an a-priori sigma of 1 px (any positive weight would do)
-        cameras=cams, X_world=X, cam_idx=cam_idx, pt_idx=pt_idx, xy_photo=xy, sigma_xy=sigma if sigma > 0 else opt.pixel_size_mm,
-        gcp_idx=gcp_idx, gcp_X_world=gcp_X, gcp_sigma=gcp_sig, check_idx=check_idx, check_X_world=check_X,
-        camera_prior_position=prior_pos, camera_prior_sigma=prior_sig, names=tuple(names), truth=truth, options=opt,
-    )
+    gcp_X = X_world[gcp_idx] + (rng.normal(0.0, 1.0, (gcp_idx.size, 3)) * gcp_sig if opt.gcp_noise else 0.0)
+    return dict(gcp_idx=gcp_idx, gcp_X_world=gcp_X, gcp_sigma=gcp_sig, check_idx=check_idx,
+                check_X_world=X_world[check_idx].copy())

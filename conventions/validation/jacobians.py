@@ -403,8 +403,15 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
     Two frames with the same pose give every point a track of length 2 (COLMAP's bundle adjuster
     requires it); the camera is PINHOLE (fx, fy, cx, cy) in COLMAP pixels.
     """
+    rec, T_rig, sensor_from_rig, pids = _colmap_two_view_reconstruction(camera, X, origin, autodiff)
+    J_c = _ceres_reprojection_jacobian(rec, pids, cam_id=2 if autodiff else 1)
+    return _ours_in_colmap_parameters(camera, X, T_rig, sensor_from_rig), J_c
+
+
+def _colmap_two_view_reconstruction(camera: Camera, X, origin, autodiff: bool):
+    """The reconstruction :func:`colmap_blocks` evaluates: two frames with one pose, every point
+    in both (a track of length 2); the camera of a rig sensor (``autodiff``) or a trivial rig."""
     i = camera.interior
-    n = X.shape[0]
     Xl = X - origin
     R_cv = F @ camera.R.T
     t = -R_cv @ (camera.position - origin)
@@ -417,7 +424,6 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
     S = rigid3d(R_S, t_S)
     T_rig = S.inverse() * T_cam  # rig_from_world
     uv = camera.project_pixels(X, "colmap")
-    cam_id = 2 if autodiff else 1
     rec = pycolmap.Reconstruction()
     if autodiff:
         rec.add_camera(_pinhole(i, 1))
@@ -444,7 +450,7 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
             rec.add_image_with_trivial_frame(
                 pycolmap.Image(name=f"img{image_id}", keypoints=uv, camera_id=1, image_id=image_id), T_cam)
     pids = []
-    for j in range(n):
+    for j in range(len(X)):
         tr = pycolmap.Track()
         tr.add_element(1, j)
         tr.add_element(2, j)
@@ -452,6 +458,13 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
         rec.image(1).set_point3D_for_point2D(j, pid)
         rec.image(2).set_point3D_for_point2D(j, pid)
         pids.append(pid)
+    return rec, T_rig, (S, R_S, t_S), pids
+
+
+def _ceres_reprojection_jacobian(rec, pids, cam_id: int) -> np.ndarray:
+    """Image 1's residual Jacobian ``(N, 2, 13)`` from the problem of COLMAP's default bundle
+    adjuster: pose tangent (6), point (3), camera params (4), one row pair per point."""
+    n = len(pids)
     opts = pycolmap.BundleAdjustmentOptions()
     opts.refine_focal_length = True
     opts.refine_principal_point = True
@@ -487,6 +500,15 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
                                  J[r:r + 2, col_pt + 3 * n:col_pt + 3 * n + ncam]], axis=1)
     if np.isnan(J_c).any():
         raise RuntimeError("could not attribute every residual of image 1 to its point")
+    return J_c
+
+
+def _ours_in_colmap_parameters(camera: Camera, X, T_rig, sensor_from_rig) -> np.ndarray:
+    """The matrix model's blocks mapped by the chain rule onto COLMAP's rig pose, point and
+    PINHOLE parameters, in COLMAP pixels, ``(N, 2, 13)``. ``sensor_from_rig`` is
+    ``(Rigid3d, R, t)`` of the sensor the images belong to."""
+    i, n = camera.interior, X.shape[0]
+    S, R_S, t_S = sensor_from_rig
     # ours, in COLMAP's parameters: the rig pose q_r (x, y, z, w), t_r, with cam_from_world
     # R_c = R_S R_r, t_c = R_S t_r + t_S; R = R_c^T F  <=>  q_pg = conj(q_r) (x) conj(q_S) (x) q_F
     # (Hamilton, w first; F = rotation by pi about x) and C = -R_r^T (t_r + R_S^T t_S)
@@ -515,7 +537,7 @@ def colmap_blocks(camera: Camera, X, origin, *, autodiff: bool = True):
     J_o[:, 1, 10] = -Ci[:, 1, 0]
     J_o[:, 0, 11] = 1.0
     J_o[:, 1, 12] = 1.0
-    return J_o, J_c
+    return J_o
 
 
 def _ours_quaternion(camera: Camera, X, q_wxyz):
