@@ -374,24 +374,29 @@ def _quat_poly(q):
     return R, 2.0 * np.stack([dw, dx, dy, dz], axis=-3)
 
 
-def _quat_norm2(q):
-    n2 = np.sum(q * q, axis=-1)
-    if np.any(n2 < 1e-300):
+def _quat_scaled(q):
+    """``q / s`` with ``s = max |q_k|``, and ``s``: R(q) is homogeneous of degree 0, so this is the
+    same rotation, and its squares can neither overflow (|q| ~ 1e155) nor underflow to a zero norm."""
+    s = np.max(np.abs(q), axis=-1)
+    if np.any(~(s > 0)):
         raise ValueError("quaternion has zero norm; it describes no rotation")
-    return n2
+    return q / s[..., None], s
 
 
 def _quaternion_matrix(q):
-    R, _ = _quat_poly(q)
-    return R / _quat_norm2(q)[..., None, None]
+    qs, _ = _quat_scaled(q)
+    R, _ = _quat_poly(qs)
+    return R / np.sum(qs * qs, axis=-1)[..., None, None]
 
 
 def _quaternion_d_matrix(q):
     # R(q) = P(q) / |q|^2 (normalising, as Ceres' QuaternionToRotation does), so
     # dR/dq_i = dP/dq_i / |q|^2 - 2 q_i P / |q|^4; the derivative along q itself vanishes.
-    n2 = _quat_norm2(q)[..., None, None, None]
-    P, dP = _quat_poly(q)
-    return dP / n2 - 2.0 * q[..., :, None, None] * P[..., None, :, :] / n2**2
+    # Evaluated at the scaled q / s (R is homogeneous of degree 0): dR/dq = dR/dq~ / s.
+    qs, scale = _quat_scaled(q)
+    n2 = np.sum(qs * qs, axis=-1)[..., None, None, None]
+    P, dP = _quat_poly(qs)
+    return (dP / n2 - 2.0 * qs[..., :, None, None] * P[..., None, :, :] / n2**2) / scale[..., None, None, None]
 
 
 def _canonical_quaternion(q):
@@ -515,28 +520,27 @@ register(
 # Cayley / Rodrigues-Gibbs (a, b, c) of the Chinese textbooks
 
 
-def _cayley_S(p):
-    a, b, c = p[..., 0], p[..., 1], p[..., 2]
-    z = np.zeros_like(a)
-    return np.stack(
-        [np.stack([z, -c, -b], -1), np.stack([c, z, -a], -1), np.stack([b, a, z], -1)], -2
-    )
+def _cayley_quaternion(p):
+    """The quaternion ``(1, a, -b, c)`` (unnormalised, w first) of the Cayley parameters.
+
+    ``R = (I + S)(I - S)^-1`` is the rotation of that quaternion; evaluated through it (with
+    its scaling) R stays orthonormal to rounding even near 180 degrees, where ``I - S`` is
+    ill-conditioned and the matrix product loses orthonormality.
+    """
+    return np.stack([np.ones_like(p[..., 0]), p[..., 0], -p[..., 1], p[..., 2]], axis=-1)
+
+
+#: d(1, a, -b, c)/d(a, b, c): the quaternion's components picked by each Cayley parameter
+_CAYLEY_DQ = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 
 
 def _cayley_matrix(p):
-    S = _cayley_S(p)
-    eye = np.eye(3)
-    return (eye + S) @ np.linalg.inv(eye - S)
+    return _quaternion_matrix(_cayley_quaternion(p))
 
 
 def _cayley_d_matrix(p):
-    # R = (I + S)(I - S)^-1  =>  dR = (I + R) dS (I - S)^-1
-    eye = np.eye(3)
-    S = _cayley_S(p)
-    inv = np.linalg.inv(eye - S)
-    R = (eye + S) @ inv
-    basis = _cayley_S(np.eye(3))  # dS/da, dS/db, dS/dc
-    return (eye + R)[..., None, :, :] @ basis @ inv[..., None, :, :]
+    dR_dq = _quaternion_d_matrix(_cayley_quaternion(p))  # (..., 4, 3, 3)
+    return np.einsum("pk,...kij->...pij", _CAYLEY_DQ, dR_dq)
 
 
 def _cayley_from_matrix(R):

@@ -285,3 +285,42 @@ def test_finite_check_names_the_bad_value_and_accepts_a_sum_that_overflows():
         a[where] = bad
         with pytest.raises(ValueError, match=rf"X contains a non-finite value {bad!r} at index \({where[0]}, {where[1]}\)"):
             as_float_array(a, "X", (3,))
+
+
+# -- at the limits of float64 -----------------------------------------------------------------
+
+
+def test_cayley_stays_orthonormal_near_180_degrees():
+    """10,000 rotations 1e-12 to 1e-2 rad short of 180 degrees: tan(theta/2) up to ~1e12."""
+    rng = np.random.default_rng(71)
+    axis = rng.normal(size=(10_000, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    theta = np.pi - 10.0 ** rng.uniform(-12, -2, 10_000)
+    g = np.tan(theta / 2)[:, None] * axis  # (a, -b, c) = tan(theta / 2) * axis
+    R = rot.matrix("cayley", np.c_[g[:, 0], -g[:, 1], g[:, 2]])
+    dev = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2))
+    assert dev.max() < 1e-12, dev.max()
+    want = ScipyRotation.from_rotvec(2 * np.arctan(np.linalg.norm(g, axis=1))[:, None] * axis).as_matrix()
+    assert np.abs(R - want).max() < 1e-12
+
+
+def test_cayley_camera_near_180_degrees_converts_to_opencv():
+    from conventions import Camera, Exterior, Interior, to_opencv
+
+    ext = Exterior((0.0, 0.0, 0.0), (0.0, -1e8, 1e8), "cayley")
+    K, dist, rvec, tvec = to_opencv(Camera(Interior(10.0, pixel_size=0.01, width=100, height=80), ext))
+    assert np.isfinite(rvec).all() and np.abs(ext.R.T @ ext.R - np.eye(3)).max() < 1e-15
+
+
+@pytest.mark.parametrize("scale", [1e155, 1e-200, 1e300])
+def test_quaternion_of_any_finite_scale_is_the_same_rotation(scale):
+    q = np.array([0.3, -0.5, 0.7, 0.2])
+    s = rot.get("quaternion")
+    np.testing.assert_allclose(s.matrix(scale * q), s.matrix(q), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(s.d_matrix(scale * q) * scale, s.d_matrix(q), rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(s.matrix([scale, 0.0, 0.0, 0.0]), np.eye(3))
+
+
+def test_zero_quaternion_is_refused():
+    with pytest.raises(ValueError, match="quaternion has zero norm"):
+        rot.matrix("quaternion", [0.0, 0.0, 0.0, 0.0])
