@@ -31,6 +31,11 @@ __all__ = [
     "image_space", "normalised_rays", "project", "project_observations",
 ]
 
+#: A point with ``|Zbar|`` below this fraction of its distance from the projection centre lies on
+#: the principal plane: its ray is within 1e-12 rad of it, so it would image some 1e12 focal
+#: lengths off the axis (a rounding error, never a measurement).
+PRINCIPAL_PLANE_RTOL = 1e-12
+
 #: Offset (px) of the pixel origin from the top-left corner of the image, per convention.
 PIXEL_CONVENTIONS = {"opencv": 0.5, "colmap": 0.0}
 
@@ -298,13 +303,14 @@ def normalised_rays(X_cam, *, what: str = "observation(s)", require_in_front: bo
     itself: the rays of points behind the camera are then returned as computed.
     """
     Zbar = X_cam[..., 2]
-    bad = ~(Zbar < 0)
-    if require_in_front and np.any(bad):
-        idx = [tuple(int(i) for i in k) if len(k) != 1 else int(k[0]) for k in np.argwhere(bad)[:5]]
-        raise BehindCameraError(
-            f"{int(bad.sum())} {what} are behind the camera or on its principal plane "
-            f"(Zbar >= 0), first at index {idx}; Zbar = {Zbar[bad][:5].tolist()}"
-        )
+    if require_in_front:
+        bad = ~(Zbar < -PRINCIPAL_PLANE_RTOL * np.sqrt(np.sum(X_cam * X_cam, axis=-1)))
+        if np.any(bad):
+            idx = [tuple(int(i) for i in k) if len(k) != 1 else int(k[0]) for k in np.argwhere(bad)[:5]]
+            raise BehindCameraError(
+                f"{int(bad.sum())} {what} are behind the camera or on its principal plane "
+                f"(Zbar >= -{PRINCIPAL_PLANE_RTOL:g} |X - Xs|), first at index {idx}; Zbar = {Zbar[bad][:5].tolist()}"
+            )
     return X_cam[..., :2] / -Zbar[..., None]
 
 

@@ -73,13 +73,17 @@ def check_rotation_matrix(R, name: str = "R", tol: float = ORTHONORMAL_TOL) -> n
     Raises ``ValueError`` naming the worst deviation from ``R^T R = I`` or a determinant of -1
     (a reflection, e.g. an axis flip left in by mistake).
     """
+    given = getattr(R, "dtype", None)
     R = as_float_array(R, name, (3, 3))
     dev = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
     if np.any(dev > tol):
         i = np.unravel_index(np.argmax(dev), dev.shape) if dev.ndim else ()
+        low = given is not None and np.issubdtype(given, np.floating) and np.finfo(given).eps > np.finfo(np.float64).eps
         raise ValueError(
             f"{name} is not orthonormal: max |R^T R - I| = {float(np.max(dev)):.3e} > {tol:g}"
             + (f" at index {tuple(int(k) for k in i)}" if dev.ndim else "")
+            + (f"; it was given as {given}, whose rounding alone (eps {np.finfo(given).eps:.1e}) exceeds the "
+               "tolerance: compute or re-orthonormalise the rotation in float64" if low else "")
         )
     det = np.linalg.det(R)
     if np.any(det < 0):

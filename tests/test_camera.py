@@ -112,3 +112,11 @@ def test_user_input_is_not_modified_and_exterior_is_immutable():
     assert e.position[0] == 1.0
     with pytest.raises(ValueError, match="read-only"):
         e.position[1] = 5.0
+
+
+def test_a_point_a_rounding_error_off_the_principal_plane_is_refused():
+    cam = Camera(Interior(100.0), Exterior((0.0, 0.0, 1000.0), (0.0, 0.0, 0.0)))
+    X = np.array([[500.0, 0.0, 1000.0 - 1e-13], [0.0, 0.0, 0.0]])  # Zbar = -1e-13 at 500 m
+    with pytest.raises(BehindCameraError, match=r"1 object point\(s\) are behind the camera or on its principal plane .*index \[0\]"):
+        cam.project(X)
+    np.testing.assert_allclose(cam.project(X[1:]), [[0.0, 0.0]], atol=1e-15)  # the nadir point is fine

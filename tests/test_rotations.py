@@ -324,3 +324,10 @@ def test_quaternion_of_any_finite_scale_is_the_same_rotation(scale):
 def test_zero_quaternion_is_refused():
     with pytest.raises(ValueError, match="quaternion has zero norm"):
         rot.matrix("quaternion", [0.0, 0.0, 0.0, 0.0])
+
+
+def test_a_float32_rotation_matrix_is_refused_naming_its_dtype():
+    R = rot.matrix("phi-omega-kappa", [0.1, 0.2, 0.3]).astype(np.float32)
+    with pytest.raises(ValueError, match=r"R is not orthonormal: .*given as float32, whose rounding alone \(eps 1.2e-07\)"):
+        rot.check_rotation_matrix(R)
+    rot.check_rotation_matrix(R.astype(np.float64) @ np.eye(3), tol=1e-6)  # the same values pass a float32-sized tolerance
