@@ -14,9 +14,26 @@ __all__ = ["as_float_array", "finite_real", "positive", "pixel_count"]
 
 
 def as_float_array(x, name: str, trailing: tuple[int, ...]) -> np.ndarray:
-    """Coerce to float64 and check the trailing shape and finiteness, naming ``name``."""
+    """Coerce to float64 and check the trailing shape and finiteness, naming ``name``.
+
+    Only real numbers are accepted: booleans, complex numbers, strings and dates are refused
+    with a ``TypeError`` (NumPy would turn ``True`` into 1.0, drop an imaginary part with a
+    warning, or parse ``"1_000"``).
+    """
     try:
-        a = np.asarray(x, dtype=np.float64)
+        given = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be an array of numbers, got {type(x).__name__}") from exc
+    kind = given.dtype.kind
+    if kind == "O":
+        bad = next((v for v in given.flat if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating))), None)
+        if bad is not None:
+            raise TypeError(f"{name} must be an array of numbers, got {bad!r} ({type(bad).__name__}): only real numbers are accepted")
+    elif kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(kind, str(given.dtype))
+        raise TypeError(f"{name} must be an array of numbers, got {what} (dtype {given.dtype}): only real numbers are accepted")
+    try:
+        a = np.asarray(given, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be an array of numbers, got {type(x).__name__}") from exc
     if a.ndim < len(trailing) or a.shape[a.ndim - len(trailing):] != trailing:
