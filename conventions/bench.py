@@ -32,13 +32,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.metadata
 import importlib.util
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
 import threading
 import time
@@ -48,6 +45,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, TextIO
 
 import numpy as np
+
+# the run facts are re-exported: scenario files (bench/*.py) stamp their own outputs with them
+from .provenance import error_line, git_info, library_versions, machine_info, plain_json
 
 __all__ = [
     "time_call",
@@ -70,20 +70,6 @@ __all__ = [
 
 #: scenarios the project ships (bench/<name>.py); a missing one is a failure, not a silent skip.
 EXPECTED_SCENARIOS: tuple[str, ...] = ("jacobian", "resection", "adjustment")
-
-#: (label in the reports, distribution name on the package index)
-_LIBRARIES: tuple[tuple[str, str], ...] = (
-    ("python", ""),
-    ("conventions", "conventions"),
-    ("numpy", "numpy"),
-    ("scipy", "scipy"),
-    ("cv2", "opencv-contrib-python-headless"),
-    ("pycolmap", "pycolmap"),
-    ("gtsam", "gtsam"),
-    ("pyceres", "pyceres"),
-    ("numba", "numba"),
-    ("matplotlib", "matplotlib"),
-)
 
 _REQUIRED_ROW_KEYS = ("scenario", "case", "contender", "n", "median_s")
 
@@ -126,80 +112,6 @@ def summarize_times(times: Sequence[float], *, loops: int = 1) -> dict:
         "runs": int(t.size),
         "loops": int(loops),
     }
-
-
-# --------------------------------------------------------------------------------------------
-# Facts recorded in every output file
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of Python and of the libraries the checks and benchmarks use.
-
-    Read from the installed distributions' metadata (no heavy import); ``"not installed"`` when
-    a distribution is absent. ``cv2`` is the ``opencv-contrib-python-headless`` wheel.
-    """
-    out: dict[str, str] = {}
-    for label, dist in _LIBRARIES:
-        if not dist:
-            out[label] = platform.python_version()
-            continue
-        try:
-            out[label] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[label] = "not installed"
-    return out
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
-def _memory_bytes() -> int | None:
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def machine_info() -> dict[str, Any]:
-    """Platform, CPU model, logical cores (total and usable by this process) and memory."""
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        usable = os.cpu_count()
-    mem = _memory_bytes()
-    return {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "cores_usable": usable,
-        "memory_bytes": mem,
-        "memory_gib": None if mem is None else round(mem / 2**30, 1),
-        "hostname": platform.node(),
-    }
-
-
-def git_info(cwd: str | os.PathLike | None = None) -> dict[str, Any]:
-    """Commit and dirty flag of the checkout at ``cwd``; ``{"commit": None}`` outside a repository."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=cwd, capture_output=True, text=True, timeout=10, check=True,
-        ).stdout.strip()
-        return {"commit": commit, "dirty": bool(dirty)}
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,37 +217,6 @@ def _load_scenario(path: Path) -> Callable[[dict], list]:
     return fn
 
 
-def _plain(x: Any) -> Any:
-    """``x`` as plain JSON types: numpy scalars and arrays converted, non-finite floats -> None."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
-
-
-def error_line(exc: BaseException, limit: int = 240) -> str:
-    """``"Type: message"`` on one line (first line of the message, cut at ``limit`` characters),
-    for progress lines, summaries and tables; the full text goes to the JSON's traceback."""
-    msg = str(exc).strip()
-    first = msg.splitlines()[0] if msg else ""
-    more = first != msg
-    if len(first) > limit:
-        first, more = first[:limit], True
-    return f"{type(exc).__name__}: {first}" + (" [...]" if more else "")
-
-
 def _check_row(row: Any, name: str, i: int) -> dict:
     """A validated plain copy of one scenario row; ValueError/TypeError naming the bad field."""
     if not isinstance(row, dict):
@@ -357,7 +238,7 @@ def _check_row(row: Any, name: str, i: int) -> dict:
             f"scenario {name!r} row {i} ({row['case']}/{row['contender']}): median_s must be a finite "
             f"number > 0, got {t!r}"
         )
-    return _plain(row)
+    return plain_json(row)
 
 
 @dataclass

@@ -73,7 +73,8 @@ except ModuleNotFoundError:  # Python 3.10: the tomli backport (a dependency the
     import tomli as tomllib
 
 from . import bench as _bench
-from .bench import Progress, _plain, is_project
+from .bench import Progress, is_project
+from .provenance import plain_json as _plain
 
 __all__ = [
     "DEFAULT_TOLERANCES",
