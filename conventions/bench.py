@@ -1,5 +1,8 @@
 """Benchmark harness: timing with warm-up and medians, machine facts, scenario discovery, ratios,
-comparison against a committed baseline, and the ``conventions bench`` subcommand.
+comparison against a committed baseline, and the options the benchmark commands share.
+
+The ``conventions bench`` command itself (which writes the performance documents) is in
+:mod:`conventions.report.commands`; this harness never imports the report.
 
 Scenarios live in ``bench/<name>.py`` of the repository (not installed; found from the current
 directory or ``--bench-dir``), each with ``run(config: dict) -> list[dict]``; every returned row is
@@ -64,8 +67,7 @@ __all__ = [
     "is_project",
     "compare",
     "load_results",
-    "add_arguments",
-    "run",
+    "add_bench_options",
 ]
 
 #: scenarios the project ships (bench/<name>.py); a missing one is a failure, not a silent skip.
@@ -383,7 +385,7 @@ def load_results(path: str | os.PathLike) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# `conventions bench`
+# Options of `conventions bench` and `conventions report`
 
 
 def _names_list(text: str) -> list[str]:
@@ -416,24 +418,3 @@ def add_bench_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threshold", type=_threshold, default=0.25, metavar="FRACTION",
                         help="a project row regresses when its median is more than this fraction slower than "
                              "the baseline's (default 0.25; raise it on a shared or different machine)")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``conventions bench``."""
-    parser.add_argument("--out", default="reports", metavar="DIR",
-                        help="write performance.json, performance.md and time_vs_size.png here (default reports/)")
-    parser.add_argument("--seed", type=int, default=0, help="seed passed to every scenario (default 0)")
-    parser.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test of every scenario")
-    add_bench_options(parser)
-    parser.add_argument("--save-baseline", default=None, metavar="FILE",
-                        help="also write the results JSON to FILE (to commit as bench/baseline.json)")
-    parser.epilog = ("exit status: 0 when every scenario ran (and, with --compare, nothing regressed); 1 when a "
-                     "scenario is missing, raised or returned malformed rows, or a project row regressed -- each "
-                     "named on stderr and in performance.md; 2 for an unreadable baseline file.")
-
-
-def run(args: argparse.Namespace) -> int:
-    """``conventions bench``: run the scenarios, write the performance files, compare, exit code."""
-    from . import report  # rendering lives with the report; imported here to keep bench light
-
-    return report.run_bench_command(args)

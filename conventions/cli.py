@@ -13,9 +13,9 @@ import sys
 #: subcommand -> (module, one-line help)
 COMMANDS = {
     "convert": ("conventions.io.convert", "convert cameras between OPK tables, COLMAP, Bundler, OpenCV and camera JSON"),
-    "validate": ("conventions.report", "run the accuracy cross-checks only (fast) and gate on the tolerances"),
-    "report": ("conventions.report", "run every cross-check and the benchmarks; write reports/; gate"),
-    "bench": ("conventions.bench", "run the performance benchmarks only"),
+    "validate": ("conventions.report.commands", "run the accuracy cross-checks only (fast) and gate on the tolerances"),
+    "report": ("conventions.report.commands", "run every cross-check and the benchmarks; write reports/; gate"),
+    "bench": ("conventions.report.commands", "run the performance benchmarks only"),
 }
 
 

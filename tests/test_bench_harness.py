@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conventions import bench
+from conventions import bench, report
 
 REPO = Path(__file__).resolve().parents[1]
 REAL_BENCH = REPO / "bench"
@@ -106,8 +106,8 @@ def test_compare_detects_an_injected_regression():
 
 def _bench_cmd(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="conventions bench")
-    bench.add_arguments(p)
-    return bench.run(p.parse_args(argv))
+    report.add_bench_arguments(p)
+    return report.run_bench(p.parse_args(argv))
 
 
 def test_bench_command_baseline_round_trip_and_regression_exit(tmp_path, capsys):

@@ -83,7 +83,7 @@ def sections(monkeypatch):
         if name.startswith("_sec_"):
             setattr(mod, name[5:], fn)
     monkeypatch.setitem(sys.modules, MODULE, mod)
-    monkeypatch.setattr(report, "_default_tolerance_text", lambda: DEFAULTS)
+    monkeypatch.setattr(report.gating, "_default_tolerance_text", lambda: DEFAULTS)
     seen.clear()
 
     def install(**mapping):
@@ -373,7 +373,7 @@ def test_head_to_head_uses_the_fastest_project_variant_and_skips_references():
             {"scenario": "s", "case": "c", "contender": "opencv", "n": 1, "median_s": 5.0},
             {"scenario": "s", "case": "c", "contender": "memcpy", "n": 8, "median_s": 0.5, "reference": True},
             {"scenario": "s", "case": "d", "contender": "opencv", "n": 1, "median_s": 5.0}]  # no project row
-    assert report._head_to_head(rows) == {"opencv": [5.0]}
+    assert report.markdown._head_to_head(rows) == {"opencv": [5.0]}
     assert report.is_project("conventions") and report.is_project("conventions.jacobians_batch")
     assert not report.is_project("conventionsX") and not report.is_project("opencv")
 
@@ -418,7 +418,7 @@ def test_a_plot_that_fails_to_draw_is_a_named_failure(sections, tmp_path, monkey
     def broken(records, path, meta):
         raise ValueError("bad axis limits")
 
-    monkeypatch.setattr(report, "_plot_jacobians", broken)
+    monkeypatch.setattr(report.plots, "plot_jacobians", broken)
     assert run_cmd("validate", ["--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert "FAILED plot/jacobian_disagreement.png: plot jacobian_disagreement.png failed: ValueError: bad axis limits" in err
