@@ -5,18 +5,25 @@ images.txt writes w, x, y, z), ``translation = -F R^T C``, ``cx = W/2 + x0/ps``,
 (COLMAP's pixel (0, 0) is the top-left CORNER), ``f = f_mm/ps``; distortion: SIMPLE_PINHOLE / OPENCV /
 FULL_OPENCV as the OpenCV coefficients need (k3 forces FULL_OPENCV; never dropped).
 Proven by pycolmap's own ``Camera.img_from_cam`` and ``Image.project_point`` in tests/test_adapters_colmap.py.
+
+pycolmap is imported inside the functions that build or read its objects, so importing this module
+(and ``import conventions``) does not load it.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pycolmap
 
 from .. import rotations as _rot
 from ..camera import Camera, Interior
 from ..distortion import NotRepresentableError, OpenCVDistortion
 from . import cam_from_world_cv, exterior_from_cam_from_world_cv
 from .opencv import opencv_distortion
+
+if TYPE_CHECKING:
+    import pycolmap
 
 __all__ = ["to_colmap", "from_colmap", "rigid3d", "PINHOLE_MODELS", "COLMAP_DISTORTION", "colmap_model_for"]
 
@@ -26,6 +33,8 @@ PINHOLE_MODELS = {"SIMPLE_PINHOLE": (0, 0, 1, 2), "PINHOLE": (0, 1, 2, 3)}
 
 def rigid3d(R_cam_from_world, t) -> pycolmap.Rigid3d:
     """A ``pycolmap.Rigid3d`` from a matrix and translation, through an explicit x, y, z, w quaternion."""
+    import pycolmap
+
     q_wxyz = _rot.get("quaternion").from_matrix(R_cam_from_world)
     return pycolmap.Rigid3d(pycolmap.Rotation3d(_rot.quaternion_xyzw_from_wxyz(q_wxyz)), np.asarray(t, dtype=np.float64))
 
@@ -68,6 +77,8 @@ def _colmap_camera(interior: Interior, camera_id: int, model: str | None = None)
     elif model not in COLMAP_DISTORTION:
         raise ValueError(f"unknown or unsupported COLMAP camera model {model!r}; use one of {list(COLMAP_DISTORTION)}")
     cx, cy = interior.principal_point_pixel("colmap")
+    import pycolmap
+
     return pycolmap.Camera(
         model=model, width=interior.width, height=interior.height,
         params=_colmap_params(model, interior.f_px, cx, cy, d), camera_id=camera_id,
@@ -113,6 +124,8 @@ def _interior_from_colmap(colmap_camera: pycolmap.Camera, pixel_size) -> Interio
 
 def from_colmap(colmap_camera, cam_from_world, *, pixel_size, system: str = "phi-omega-kappa", origin=None) -> Camera:
     """The photogrammetric camera of a ``pycolmap.Camera`` and its ``cam_from_world`` ``Rigid3d``."""
+    import pycolmap
+
     if not isinstance(colmap_camera, pycolmap.Camera):
         raise TypeError(f"colmap_camera must be a pycolmap.Camera, got {type(colmap_camera).__name__}")
     if not isinstance(cam_from_world, pycolmap.Rigid3d):

@@ -5,11 +5,15 @@ cx, cy)`` with the principal point in OpenCV pixels (centre of the top-left pixe
 (``pixel_convention="colmap"`` for corner-origin observations); with distortion ``Cal3DS2(..., k1, k2, p1, p2)``
 (no k3: raises).
 Proven by ``PinholeCameraCal3_S2.project`` in tests/test_adapters_gtsam.py.
+
+gtsam is imported inside the functions that build or read its objects, so importing this module
+(and ``import conventions``) does not load it.
 """
 
 from __future__ import annotations
 
-import gtsam
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .. import rotations as _rot
@@ -19,11 +23,16 @@ from ..rotations import check_rotation_matrix
 from . import F, origin_offset
 from .opencv import opencv_distortion
 
+if TYPE_CHECKING:
+    import gtsam
+
 __all__ = ["to_gtsam", "from_gtsam", "pose3"]
 
 
 def pose3(camera: Camera, origin=None) -> gtsam.Pose3:
     """``wTc`` of the camera in the CV frame: ``Pose3(Rot3(R F), C - origin)``."""
+    import gtsam
+
     return gtsam.Pose3(gtsam.Rot3(camera.R @ F), camera.position - origin_offset(origin))
 
 
@@ -38,6 +47,8 @@ def to_gtsam(camera: Camera, *, pixel_convention: str = "opencv", origin=None) -
     check_pixel_convention(pixel_convention)
     i = camera.interior
     cx, cy = i.principal_point_pixel(pixel_convention)
+    import gtsam
+
     if i.distortion is not None:
         d = opencv_distortion(i)  # exact, or NotRepresentableError naming the coefficient
         if d.k3 != 0.0:
@@ -56,6 +67,8 @@ def to_gtsam(camera: Camera, *, pixel_convention: str = "opencv", origin=None) -
 def from_gtsam(pinhole_camera, *, pixel_size, width, height, system: str = "phi-omega-kappa",
                pixel_convention: str = "opencv", origin=None) -> Camera:
     """The photogrammetric camera of a ``gtsam.PinholeCameraCal3_S2``."""
+    import gtsam
+
     if not isinstance(pinhole_camera, (gtsam.PinholeCameraCal3_S2, gtsam.PinholeCameraCal3DS2)):
         raise TypeError(
             f"pinhole_camera must be a gtsam.PinholeCameraCal3_S2 or PinholeCameraCal3DS2, got {type(pinhole_camera).__name__}"

@@ -11,17 +11,23 @@ per image are written, which COLMAP 3.12+ and pycolmap open.
 
 3D points keep their colour and track; each observation becomes a 2D point of its image, in
 COLMAP pixels, linked to its 3D point.
+
+pycolmap is imported by the functions that read or build a ``Reconstruction``, so a conversion that
+touches no COLMAP model never loads it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pycolmap
 
 from ..adapters.colmap import from_colmap, to_colmap
 from . import ParseError, Scene, atomic_directory
+
+if TYPE_CHECKING:
+    import pycolmap
 
 __all__ = ["read_colmap", "write_colmap", "reconstruction_from_scene", "scene_from_reconstruction", "COLMAP_FILES"]
 
@@ -49,6 +55,8 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
     unregistered images (no pose) are skipped.
     """
     fmt = model_format(path)
+    import pycolmap
+
     try:
         rec = pycolmap.Reconstruction()
         (rec.read_text if fmt == "text" else rec.read_binary)(str(path))
@@ -92,6 +100,8 @@ def reconstruction_from_scene(scene: Scene, *, model: str | None = None) -> pyco
 
     model : force a COLMAP camera model (default: the simplest that holds the distortion).
     """
+    import pycolmap
+
     rec = pycolmap.Reconstruction()
     camera_ids: list[tuple[object, int]] = []
     image_camera = []
