@@ -130,3 +130,19 @@ def test_the_report_and_the_harness_do_not_import_each_other():
         out["ok"] = True
     """)
     assert got["loaded"] == [], f"import conventions.report loaded {got['loaded']} (matplotlib loads only to draw)"
+
+
+def test_the_harness_and_the_provenance_never_name_the_report():
+    # not even inside a function: the layering is bench / provenance below report, one way only
+    import ast
+    from pathlib import Path
+
+    import conventions.bench
+    import conventions.provenance
+
+    for module in (conventions.bench, conventions.provenance):
+        tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+        imported = [(node.module or "") + ":" + ",".join(a.name for a in node.names)
+                    for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
+        imported += [a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names]
+        assert not [i for i in imported if "report" in i], (module.__name__, imported)
