@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-#: public name -> the submodule that defines it (relative to this package)
+#: public name -> the submodule that defines it (relative to this package); the public submodules
+#: of ``__all__`` (rotations, analytic, matrix_model, distortion) load as any submodule does
 _LAZY_NAMES: dict[str, str] = {
     "Interior": ".camera", "Exterior": ".camera", "Camera": ".camera", "BehindCameraError": ".camera",
     "jacobians": ".matrix_model", "jacobians_batch": ".matrix_model",
@@ -32,9 +33,6 @@ _LAZY_NAMES: dict[str, str] = {
     "resect": ".resection", "resect_batch": ".resection", "resect_robust": ".resection",
     "ResectionResult": ".resection", "ResectionError": ".resection",
 }
-
-#: public submodules (also in ``__all__``)
-_SUBMODULES = ("rotations", "analytic", "matrix_model", "distortion")
 
 __all__ = [
     "rotations", "Interior", "Exterior", "Camera", "BehindCameraError", "jacobians", "jacobians_batch", "analytic", "matrix_model",
