@@ -1,5 +1,8 @@
 """Benchmark harness: timing with warm-up and medians, machine facts, scenario discovery, ratios,
-comparison against a committed baseline, and the ``conventions bench`` subcommand.
+comparison against a committed baseline, and the options the benchmark commands share.
+
+The ``conventions bench`` command itself (which writes the performance documents) is in
+:mod:`conventions.report.commands`; this harness never imports the report.
 
 Scenarios live in ``bench/<name>.py`` of the repository (not installed; found from the current
 directory or ``--bench-dir``), each with ``run(config: dict) -> list[dict]``; every returned row is
@@ -32,13 +35,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.metadata
 import importlib.util
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
 import threading
 import time
@@ -48,6 +48,9 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, TextIO
 
 import numpy as np
+
+# the run facts are re-exported: scenario files (bench/*.py) stamp their own outputs with them
+from .provenance import error_line, git_info, library_versions, machine_info, plain_json
 
 __all__ = [
     "time_call",
@@ -64,26 +67,11 @@ __all__ = [
     "is_project",
     "compare",
     "load_results",
-    "add_arguments",
-    "run",
+    "add_bench_options",
 ]
 
 #: scenarios the project ships (bench/<name>.py); a missing one is a failure, not a silent skip.
 EXPECTED_SCENARIOS: tuple[str, ...] = ("jacobian", "resection", "adjustment")
-
-#: (label in the reports, distribution name on the package index)
-_LIBRARIES: tuple[tuple[str, str], ...] = (
-    ("python", ""),
-    ("conventions", "conventions"),
-    ("numpy", "numpy"),
-    ("scipy", "scipy"),
-    ("cv2", "opencv-contrib-python-headless"),
-    ("pycolmap", "pycolmap"),
-    ("gtsam", "gtsam"),
-    ("pyceres", "pyceres"),
-    ("numba", "numba"),
-    ("matplotlib", "matplotlib"),
-)
 
 _REQUIRED_ROW_KEYS = ("scenario", "case", "contender", "n", "median_s")
 
@@ -126,80 +114,6 @@ def summarize_times(times: Sequence[float], *, loops: int = 1) -> dict:
         "runs": int(t.size),
         "loops": int(loops),
     }
-
-
-# --------------------------------------------------------------------------------------------
-# Facts recorded in every output file
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of Python and of the libraries the checks and benchmarks use.
-
-    Read from the installed distributions' metadata (no heavy import); ``"not installed"`` when
-    a distribution is absent. ``cv2`` is the ``opencv-contrib-python-headless`` wheel.
-    """
-    out: dict[str, str] = {}
-    for label, dist in _LIBRARIES:
-        if not dist:
-            out[label] = platform.python_version()
-            continue
-        try:
-            out[label] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[label] = "not installed"
-    return out
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
-def _memory_bytes() -> int | None:
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def machine_info() -> dict[str, Any]:
-    """Platform, CPU model, logical cores (total and usable by this process) and memory."""
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        usable = os.cpu_count()
-    mem = _memory_bytes()
-    return {
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "cores_usable": usable,
-        "memory_bytes": mem,
-        "memory_gib": None if mem is None else round(mem / 2**30, 1),
-        "hostname": platform.node(),
-    }
-
-
-def git_info(cwd: str | os.PathLike | None = None) -> dict[str, Any]:
-    """Commit and dirty flag of the checkout at ``cwd``; ``{"commit": None}`` outside a repository."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=cwd, capture_output=True, text=True, timeout=10, check=True,
-        ).stdout.strip()
-        return {"commit": commit, "dirty": bool(dirty)}
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,37 +219,6 @@ def _load_scenario(path: Path) -> Callable[[dict], list]:
     return fn
 
 
-def _plain(x: Any) -> Any:
-    """``x`` as plain JSON types: numpy scalars and arrays converted, non-finite floats -> None."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
-
-
-def error_line(exc: BaseException, limit: int = 240) -> str:
-    """``"Type: message"`` on one line (first line of the message, cut at ``limit`` characters),
-    for progress lines, summaries and tables; the full text goes to the JSON's traceback."""
-    msg = str(exc).strip()
-    first = msg.splitlines()[0] if msg else ""
-    more = first != msg
-    if len(first) > limit:
-        first, more = first[:limit], True
-    return f"{type(exc).__name__}: {first}" + (" [...]" if more else "")
-
-
 def _check_row(row: Any, name: str, i: int) -> dict:
     """A validated plain copy of one scenario row; ValueError/TypeError naming the bad field."""
     if not isinstance(row, dict):
@@ -357,7 +240,7 @@ def _check_row(row: Any, name: str, i: int) -> dict:
             f"scenario {name!r} row {i} ({row['case']}/{row['contender']}): median_s must be a finite "
             f"number > 0, got {t!r}"
         )
-    return _plain(row)
+    return plain_json(row)
 
 
 @dataclass
@@ -502,7 +385,7 @@ def load_results(path: str | os.PathLike) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# `conventions bench`
+# Options of `conventions bench` and `conventions report`
 
 
 def _names_list(text: str) -> list[str]:
@@ -535,24 +418,3 @@ def add_bench_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threshold", type=_threshold, default=0.25, metavar="FRACTION",
                         help="a project row regresses when its median is more than this fraction slower than "
                              "the baseline's (default 0.25; raise it on a shared or different machine)")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``conventions bench``."""
-    parser.add_argument("--out", default="reports", metavar="DIR",
-                        help="write performance.json, performance.md and time_vs_size.png here (default reports/)")
-    parser.add_argument("--seed", type=int, default=0, help="seed passed to every scenario (default 0)")
-    parser.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test of every scenario")
-    add_bench_options(parser)
-    parser.add_argument("--save-baseline", default=None, metavar="FILE",
-                        help="also write the results JSON to FILE (to commit as bench/baseline.json)")
-    parser.epilog = ("exit status: 0 when every scenario ran (and, with --compare, nothing regressed); 1 when a "
-                     "scenario is missing, raised or returned malformed rows, or a project row regressed -- each "
-                     "named on stderr and in performance.md; 2 for an unreadable baseline file.")
-
-
-def run(args: argparse.Namespace) -> int:
-    """``conventions bench``: run the scenarios, write the performance files, compare, exit code."""
-    from . import report  # rendering lives with the report; imported here to keep bench light
-
-    return report.run_bench_command(args)
