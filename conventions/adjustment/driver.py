@@ -1,0 +1,78 @@
+"""``adjust()``: options -> problem -> iterations -> result."""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+from ..blocks import Block
+from .options import AdjustOptions
+from .problem import build_problem
+from .results import AdjustmentResult, adjustment_result
+from .solver import solve
+
+
+def adjust(
+    block: Block,
+    *,
+    gcp: str = "weighted",
+    camera_priors: bool = True,
+    interior: Sequence[str] = (),
+    fixed_cameras: Sequence[int] = (),
+    parametrisation: str = "system",
+    method: str = "lm",
+    loss: str = "trivial",
+    loss_scale: float = 3.0,
+    max_iterations: int = 100,
+    ftol: float = 1e-10,
+    xtol: float = 1e-12,
+    step_tol: float = 1e-5,
+    initial_lambda: float = 1e-4,
+    covariance: bool = True,
+    on_divergence: str = "raise",
+    backend: str = "numba",
+    options: AdjustOptions | None = None,
+) -> AdjustmentResult:
+    """Bundle block adjustment of ``block`` (its cameras and points are the approximations).
+
+    Parameters
+    ----------
+    block : the :class:`~conventions.blocks.Block`; nothing in it is modified.
+    gcp : ``"weighted"`` (GCP coordinates are observations with ``block.gcp_sigma``; a sigma of 0
+        fixes that coordinate's point) or ``"fixed"`` (GCPs are constants at their surveyed values).
+    camera_priors : use ``block.camera_prior_position`` / ``camera_prior_sigma`` when present.
+    interior : subset of ``("f", "x0", "y0")`` refined per camera (self-calibration).
+    fixed_cameras : indices of cameras whose exterior orientation is held at its given value.
+    parametrisation : ``"system"``: additive updates of the rotation parameters of the block's
+        system (3-parameter systems only; std devs come in that system); ``"local"``: the right
+        perturbation ``R = R0 Exp(delta)`` re-centred every iteration (no singularities; std devs are
+        small rotations about the image axes, rad).
+    method : ``"lm"`` (Levenberg-Marquardt) or ``"gn"`` (Gauss-Newton, no damping).
+    loss : ``"trivial"``, ``"huber"``, ``"cauchy"`` or ``"soft_l1"``, on ``s = |v|^2 / sigma^2`` of
+        each image point; ``loss_scale`` is the knee in units of sigma.
+    max_iterations, ftol (relative cost decrease), xtol (relative step size), step_tol (largest
+        step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``; the
+        iteratively re-weighted robust losses converge linearly and stop on this one): stopping rules.
+    initial_lambda : the starting Levenberg-Marquardt damping (a factor of the diagonal).
+    covariance : compute ``exterior_std`` (diagonal blocks of ``S^-1``; costs one multi-RHS solve).
+    on_divergence : ``"raise"`` an :class:`AdjustmentError`, or ``"return"`` the result with
+        ``converged=False`` and ``status`` saying why.
+    backend : ``"numba"`` (fused loops for the normal equations and the Schur complement) or
+        ``"numpy"`` (the vectorised reference, no compiled code at all; same results to rounding).
+    options : an :class:`~conventions.adjustment.AdjustOptions` holding all of the above, instead
+        of the keywords (which must then be left at their defaults).
+
+    Raises
+    ------
+    ValueError : an image sees fewer than 3 points, a tie point is seen once, the block has no
+        datum (no GCPs, priors or fixed cameras), bad options.
+    TypeError : ``block`` is not a Block; ``options`` given together with other keywords.
+    AdjustmentError : the iterations diverged (cost growing or non-finite, points behind cameras,
+        damping exhausted) and ``on_divergence="raise"``.
+    """
+    keywords = {name: value for name, value in locals().items() if name not in ("block", "options")}
+    t_start = time.perf_counter()
+    if not isinstance(block, Block):
+        raise TypeError(f"block must be a conventions.blocks.Block, got {type(block).__name__}")
+    problem = build_problem(block, AdjustOptions.resolve(options, keywords))
+    return adjustment_result(problem, solve(problem, t_start), t_start)

@@ -1,0 +1,377 @@
+"""The block turned into an adjustment problem, built once: unknowns, observations, GCP and prior
+pseudo-observations, fixed unknowns, and the sparsity of the reduced normal equations.
+
+Shapes: C cameras, P points, K image observations, ``nc`` unknowns per camera (``Xs, Ys, Zs``,
+three rotation parameters, then the refined interior parameters). Units: metres, mm, radians.
+
+:meth:`AdjustmentProblem.project` is the one place the adjustment projects object points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import blocks
+from .. import rotations as _rot
+from ..blocks import Block
+from ..matrix_model import jacobians_batch
+from .losses import loss
+from .options import INTERIOR_PARAMS, AdjustOptions
+
+
+@dataclass(frozen=True, eq=False)
+class State:
+    """The values of the unknowns at one iterate (arrays owned by the solver, never the block's).
+
+    positions : (C, 3) projection centres, m. R_world_from_cam : (C, 3, 3).
+    rotations : (C, 3) the rotation unknowns: parameters of the block's system
+        (``parametrisation="system"``) or of the right perturbation about ``R_world_from_cam``
+        (``"local"``: zero at every linearisation point).
+    f, x0, y0 : (C,) interior orientation, mm. X_world : (P, 3) object points, m.
+    """
+
+    positions: np.ndarray
+    R_world_from_cam: np.ndarray
+    rotations: np.ndarray
+    f: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    X_world: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """The residuals and cost at one state.
+
+    v : (K, 2) image residuals computed - observed, mm. s : (K,) ``|v|^2 / sigma^2``.
+    drho : (K,) ``rho'(s)`` of the loss. cost : ``0.5 * sum rho`` over all observations.
+    """
+
+    v: np.ndarray
+    s: np.ndarray
+    drho: np.ndarray
+    cost: float
+
+
+@dataclass(frozen=True, eq=False)
+class Linearisation:
+    """The error equations at one state: ``v = A dc + B dX - l`` per image observation.
+
+    A : (K, 2, nc) d(x, y)/d(camera unknowns). B : (K, 2, 3) d(x, y)/d(X, Y, Z).
+    v : (K, 2) residuals computed - observed, mm. weights : (K,) ``rho'(s) / sigma^2``.
+    state : the linearisation point (the GCP and prior terms are taken there).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    v: np.ndarray
+    weights: np.ndarray
+    state: State
+
+
+@dataclass(frozen=True, eq=False)
+class PseudoObservations:
+    """Direct observations of unknowns: ``index`` (n,) of the points (GCPs) or cameras (centre
+    priors) observed, ``X_world`` (n, 3) the observed values, m, ``weight`` (n, 3) ``1 / sigma^2``."""
+
+    index: np.ndarray
+    X_world: np.ndarray
+    weight: np.ndarray
+
+
+class Sparsity:
+    """Index bookkeeping for the normal equations of one block (depends only on the indices).
+
+    Observations are grouped by camera (``by_camera``, segments ``camera_starts``) for the U
+    blocks and the reduced right-hand side, and by point (``by_point``, ``point_starts``) for V
+    and the point updates. ``pair_a``, ``pair_b`` list every ordered pair of observations of the
+    same free point on free cameras with ``cam[a] <= cam[b]``, sorted by the S block
+    ``pair_block`` they contribute to; ``block_row``, ``block_col`` the distinct blocks of the
+    upper triangle (every diagonal block included: fixed cameras get U too). ``point_major``
+    holds the same pairs in the order the compiled Schur kernel walks them (points, then their
+    observations).
+    """
+
+    def __init__(self, cam_idx, pt_idx, n_cameras: int, n_points: int, free_obs, nc: int):
+        self.n_cameras, self.n_points, self.nc = n_cameras, n_points, nc
+        self.cam_idx = np.ascontiguousarray(cam_idx, dtype=np.intp)
+        self.pt_idx = np.ascontiguousarray(pt_idx, dtype=np.intp)
+        self.by_camera = np.argsort(cam_idx, kind="stable")
+        self.camera_starts = np.searchsorted(cam_idx[self.by_camera], np.arange(n_cameras))
+        self.by_point = np.argsort(pt_idx, kind="stable")
+        self.point_starts = np.searchsorted(pt_idx[self.by_point], np.arange(n_points))
+        obs = self.by_point[free_obs[self.by_point]]
+        pts = pt_idx[obs]
+        count = np.bincount(pts, minlength=n_points)
+        start = np.concatenate([[0], np.cumsum(count)[:-1]])
+        m = count[pts]
+        a = np.repeat(np.arange(obs.size), m)
+        within = np.arange(a.size) - np.repeat(np.cumsum(m) - m, m)
+        b = start[pts][a] + within
+        ka, kb = obs[a], obs[b]
+        ca, cb = cam_idx[ka], cam_idx[kb]
+        keep = ca <= cb
+        ka, kb, ca, cb = ka[keep], kb[keep], ca[keep], cb[keep]
+        key = ca.astype(np.int64) * n_cameras + cb
+        diag_key = np.arange(n_cameras, dtype=np.int64) * (n_cameras + 1)
+        ukeys, inv = np.unique(np.concatenate([key, diag_key]), return_inverse=True)
+        inv = inv[: key.size]
+        self.point_major = (np.ascontiguousarray(obs, dtype=np.intp),
+                            np.concatenate([[0], np.cumsum(count)]).astype(np.intp),
+                            np.ascontiguousarray(inv, dtype=np.intp))
+        # block-major order for the NumPy reference (contiguous reductions per S block)
+        order = np.argsort(inv, kind="stable")
+        self.pair_a, self.pair_b, self.pair_block = ka[order], kb[order], inv[order]
+        self.block_row = (ukeys // n_cameras).astype(np.intp)
+        self.block_col = (ukeys % n_cameras).astype(np.intp)
+        self.diag_block = np.searchsorted(ukeys, diag_key)
+        self.n_blocks = ukeys.size
+        self.n_pairs = self.pair_a.size
+        self.off_diagonal = self.block_row != self.block_col
+        self.csc_indices, self.csc_indptr, self.csc_order = self._csc_pattern()
+
+    def _csc_pattern(self):
+        """(indices, indptr, order): the CSC layout of S, and the map from the block data
+        ``concat(S_upper_blocks, S_strict_upper_blocks^T).ravel()`` to CSC order."""
+        nc, off = self.nc, self.off_diagonal
+        rows = np.concatenate([self.block_row, self.block_col[off]])
+        cols = np.concatenate([self.block_col, self.block_row[off]])
+        shape = (rows.size, nc, nc)
+        ii = np.broadcast_to(rows[:, None, None] * nc + np.arange(nc)[None, :, None], shape).ravel()
+        jj = np.broadcast_to(cols[:, None, None] * nc + np.arange(nc)[None, None, :], shape).ravel()
+        # entries are distinct, so the COO -> CSC conversion is a pure permutation
+        order = np.lexsort((ii, jj))
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(jj, minlength=nc * self.n_cameras))])
+        return ii[order].astype(np.int32), indptr.astype(np.int32), order
+
+
+@dataclass(frozen=True, eq=False)
+class AdjustmentProblem:
+    """Everything an adjustment of ``block`` under ``options`` keeps fixed while it iterates.
+
+    interior : the refined interior parameters; interior_columns their columns in
+        ``jacobians_batch``'s d(x, y)/d(f, x0, y0). parameter_names : the nc camera unknowns.
+    weight_image : ``1 / sigma_xy^2`` of every image coordinate, mm^-2.
+    fixed_camera (C,), fixed_point (P,) : unknowns held at their start values (fixed cameras;
+        fixed GCPs); free_observation (K,) : observations that couple a free camera and point.
+    gcp : the weighted GCPs; priors : the camera-centre priors (weight 0 on fixed cameras), or None.
+    start : the approximations (fixed GCPs at their surveyed values).
+    """
+
+    block: Block
+    options: AdjustOptions
+    interior: tuple
+    interior_columns: list
+    parameter_names: tuple
+    nc: int
+    weight_image: float
+    fixed_camera: np.ndarray
+    fixed_point: np.ndarray
+    free_observation: np.ndarray
+    gcp: PseudoObservations
+    priors: PseudoObservations | None
+    sparsity: Sparsity
+    n_unknowns: int
+    dof: int
+    start: State
+
+    @property
+    def cam_idx(self) -> np.ndarray:
+        return self.block.cam_idx
+
+    @property
+    def pt_idx(self) -> np.ndarray:
+        return self.block.pt_idx
+
+    @property
+    def n_cameras(self) -> int:
+        return self.block.n_cameras
+
+    def rotation_system(self, R_world_from_cam: np.ndarray):
+        """The rotation system whose parameters are the unknowns at this linearisation point."""
+        if self.options.parametrisation == "system":
+            return self.block.system
+        return _rot.right_perturbation(R_world_from_cam)
+
+    def project(self, state: State) -> np.ndarray:
+        """(K, 2) photo coordinates of the observations at ``state``, mm."""
+        return blocks._project_batch(state.f, state.x0, state.y0, state.positions, state.R_world_from_cam,
+                                     state.X_world, self.cam_idx, self.pt_idx)
+
+    def evaluate(self, state: State) -> Evaluation | None:
+        """Residuals and cost at ``state``; None if a point is behind (or on) a camera's plane."""
+        d = state.X_world[self.pt_idx] - state.positions[self.cam_idx]
+        Zbar = np.einsum("kj,kj->k", state.R_world_from_cam[self.cam_idx][:, :, 2], d)
+        if not np.all(Zbar < 0) or not np.all(np.isfinite(Zbar)):
+            return None
+        v = self.project(state) - self.block.xy_photo
+        s = np.einsum("ki,ki->k", v, v) * self.weight_image
+        rho, drho = loss(s, self.options.loss, self.options.loss_scale)
+        cost = 0.5 * rho.sum()
+        vg = state.X_world[self.gcp.index] - self.gcp.X_world
+        cost += 0.5 * np.sum(vg * vg * self.gcp.weight)
+        if self.priors is not None:
+            vp = state.positions - self.priors.X_world
+            cost += 0.5 * np.sum(vp * vp * self.priors.weight)
+        return Evaluation(v, s, drho, float(cost))
+
+    def linearise(self, state: State, evaluation: Evaluation) -> Linearisation:
+        """The matrix model's Jacobians at ``state`` (through the options' backend)."""
+        jac = jacobians_batch(state.f, state.positions, state.rotations, self.rotation_system(state.R_world_from_cam),
+                              state.X_world, self.cam_idx, self.pt_idx, x0=state.x0, y0=state.y0,
+                              with_interior=bool(self.interior), backend=self.options.backend)
+        A = jac[1]
+        if self.interior:
+            A = np.concatenate([A, jac[3][:, :, self.interior_columns]], axis=2)
+        return Linearisation(A, jac[2], evaluation.v, self.weight_image * evaluation.drho, state)
+
+    def stepped(self, state: State, d_cameras: np.ndarray, d_points: np.ndarray) -> State:
+        """The state moved by ``d_cameras`` (C, nc) and ``d_points`` (P, 3)."""
+        rotations = state.rotations + d_cameras[:, 3:6]
+        if self.options.parametrisation == "system":
+            R = _rot.get(self.block.system).matrix(rotations)
+        else:
+            R = state.R_world_from_cam @ _rot.get("axis-angle").matrix(rotations)
+        interior = {"f": state.f.copy(), "x0": state.x0.copy(), "y0": state.y0.copy()}
+        for j, name in enumerate(self.interior):
+            interior[name][:] += d_cameras[:, 6 + j]
+        return State(state.positions + d_cameras[:, :3], R, rotations, interior["f"], interior["x0"],
+                     interior["y0"], state.X_world + d_points)
+
+    def recentred(self, state: State) -> State:
+        """``state`` as the next linearisation point: the local perturbation restarts from zero."""
+        if self.options.parametrisation == "system":
+            return state
+        return State(state.positions, state.R_world_from_cam, np.zeros((self.n_cameras, 3)), state.f, state.x0,
+                     state.y0, state.X_world)
+
+
+def build_problem(block: Block, options: AdjustOptions) -> AdjustmentProblem:
+    """Check ``block`` against ``options`` and set up the unknowns, observations and sparsity."""
+    C, P, K = block.n_cameras, block.n_points, block.n_observations
+    fixed = np.asarray(options.fixed_cameras, dtype=np.intp)
+    if fixed.size and (fixed.min() < 0 or fixed.max() >= C):
+        raise ValueError(f"fixed_cameras out of range [0, {C}): {fixed.tolist()}")
+    _check_observations(block)
+    _check_datum(block, fixed.size, options.camera_priors)
+    rotation = _rot.get(block.system)
+    if options.parametrisation == "system" and rotation.n_params != 3:
+        raise ValueError(
+            f"parametrisation='system' needs a 3-parameter rotation system, the block uses {block.system!r} "
+            f"({rotation.n_params} parameters); use parametrisation='local'"
+        )
+    rot_names = rotation.params if options.parametrisation == "system" else ("delta_x", "delta_y", "delta_z")
+    interior = options.interior
+    nc = 6 + len(interior)
+
+    start, fixed_point, gcp = _start_and_gcps(block, options)
+    fixed_camera = np.zeros(C, dtype=bool)
+    fixed_camera[fixed] = True
+    priors = None
+    if options.camera_priors and block.camera_prior_position is not None:
+        weight = 1.0 / np.array(block.camera_prior_sigma) ** 2
+        weight[fixed_camera] = 0.0
+        priors = PseudoObservations(np.arange(C), np.array(block.camera_prior_position), weight)
+
+    free_obs = ~fixed_point[block.pt_idx] & ~fixed_camera[block.cam_idx]
+    n_free_cameras = int((~fixed_camera).sum())
+    n_unknowns = nc * n_free_cameras + 3 * int((~fixed_point).sum())
+    n_eq = 2 * K + 3 * gcp.index.size + (3 * n_free_cameras if priors is not None else 0)
+    dof = n_eq - n_unknowns
+    if dof <= 0:
+        raise ValueError(f"no redundancy: {n_eq} observation equations for {n_unknowns} unknowns")
+    return AdjustmentProblem(
+        block=block, options=options, interior=interior,
+        interior_columns=[INTERIOR_PARAMS.index(n) for n in interior],
+        parameter_names=("Xs", "Ys", "Zs") + tuple(rot_names) + interior, nc=nc,
+        weight_image=1.0 / block.sigma_xy**2, fixed_camera=fixed_camera, fixed_point=fixed_point,
+        free_observation=free_obs, gcp=gcp, priors=priors,
+        sparsity=Sparsity(block.cam_idx, block.pt_idx, C, P, free_obs, nc),
+        n_unknowns=n_unknowns, dof=dof, start=start,
+    )
+
+
+def _start_and_gcps(block: Block, options: AdjustOptions) -> tuple[State, np.ndarray, PseudoObservations]:
+    """The approximations (copies), the fixed points and the weighted GCPs. GCPs with
+    ``gcp="fixed"`` (or a sigma of 0) are constants at their surveyed values; the others are
+    pseudo-observations."""
+    C = block.n_cameras
+    X = np.array(block.X_world, dtype=np.float64)
+    gcp_sigma = np.array(block.gcp_sigma)
+    if options.gcp == "weighted":
+        fixed_gcp = np.zeros(block.gcp_idx.size, dtype=bool)
+    else:
+        fixed_gcp = np.ones(block.gcp_idx.size, dtype=bool)
+    fixed_gcp |= np.any(gcp_sigma == 0, axis=1)
+    fixed_point = np.zeros(block.n_points, dtype=bool)
+    fixed_point[block.gcp_idx[fixed_gcp]] = True
+    X[block.gcp_idx[fixed_gcp]] = block.gcp_X_world[fixed_gcp]
+    gcp = PseudoObservations(block.gcp_idx[~fixed_gcp], block.gcp_X_world[~fixed_gcp],
+                             1.0 / gcp_sigma[~fixed_gcp] ** 2)
+    rotations = block.rotations().copy() if options.parametrisation == "system" else np.zeros((C, 3))
+    start = State(
+        positions=block.positions().copy(), R_world_from_cam=block.R_world_from_cam().copy(), rotations=rotations,
+        f=np.array([c.interior.f for c in block.cameras]), x0=np.array([c.interior.x0 for c in block.cameras]),
+        y0=np.array([c.interior.y0 for c in block.cameras]), X_world=X,
+    )
+    return start, fixed_point, gcp
+
+
+def _check_observations(block: Block) -> None:
+    """Refuse interiors the adjustment does not model, under-observed images and lone tie points."""
+    distorted = [i for i, c in enumerate(block.cameras) if c.interior.distortion is not None]
+    if distorted:
+        raise ValueError(
+            f"image(s) {[block.names[i] for i in distorted[:5]]} have lens distortion, which the adjustment does "
+            "not model: correct the image coordinates first (conventions.distortion) and give undistorted interiors"
+        )
+    per_cam = block.observations_per_camera()
+    if np.any(per_cam < 3):
+        bad = np.flatnonzero(per_cam < 3)
+        raise ValueError(
+            f"image(s) {[block.names[i] for i in bad[:5]]} (index {bad[:5].tolist()}) see fewer than "
+            f"3 points ({per_cam[bad[:5]].tolist()} observations): their orientation is not determined; "
+            "remove them or add observations"
+        )
+    tracks = block.track_lengths()
+    is_gcp = np.zeros(block.n_points, dtype=bool)
+    is_gcp[block.gcp_idx] = True
+    lone = np.flatnonzero((tracks < 2) & ~is_gcp)
+    if lone.size:
+        raise ValueError(
+            f"{lone.size} tie point(s) are seen in fewer than 2 images (point index {lone[:5].tolist()}, "
+            f"observations {tracks[lone[:5]].tolist()}): a tie point needs two rays; drop them or make them GCPs"
+        )
+
+
+def _check_datum(block: Block, n_fixed: int, camera_priors: bool) -> None:
+    """Refuse a block whose datum (the 7 degrees of freedom of a similarity) is not fixed."""
+    control = [block.gcp_X_world] if block.gcp_idx.size else []
+    if camera_priors and block.camera_prior_position is not None:
+        control.append(block.camera_prior_position)
+    if not control and n_fixed == 0:
+        raise ValueError(
+            "no datum (gauge) for the adjustment: the block has no GCPs, no camera-centre priors "
+            "(or camera_priors=False) and no fixed cameras; give GCPs (Block.gcp_idx / gcp_X_world), "
+            "camera priors, or fixed_cameras=[...]"
+        )
+    if n_fixed == 0:
+        pts = np.concatenate(control)
+        if pts.shape[0] < 3:
+            raise ValueError(
+                f"datum defect: only {pts.shape[0]} control position(s) (GCPs + camera priors) and no fixed "
+                "camera; at least 3 non-collinear GCPs / camera centres are needed to fix the 7-parameter gauge"
+            )
+        centred = pts - pts.mean(axis=0)
+        sv = np.linalg.svd(centred, compute_uv=False)
+        if sv[1] <= 1e-9 * max(sv[0], 1e-300):
+            raise ValueError(
+                "datum defect: the GCPs and camera-centre priors are collinear, so the rotation about their "
+                "line is free; add control off that line or fix a camera"
+            )
+    elif n_fixed == 1 and not control:
+        raise ValueError(
+            "datum defect: one fixed camera leaves the scale free; fix a second camera or add GCPs / priors"
+        )
