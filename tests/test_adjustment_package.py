@@ -166,11 +166,15 @@ def test_numba_is_imported_only_by_the_kernels():
             assert not any(n.split(".")[0] in ("numba", "llvmlite") for n in names), (path.name, names)
 
 
+#: the batched projections the adjustment may evaluate through (today's and its public successor)
+PROJECTIONS = {"_project_batch", "project_observations"}
+
+
 def test_the_projection_has_one_call_site():
     calls = [(path.name, node.lineno) for path in _sources() for node in ast.walk(ast.parse(path.read_text()))
-             if isinstance(node, ast.Attribute) and node.attr == "_project_batch"
-             or isinstance(node, ast.Name) and node.id == "_project_batch"]
-    assert calls == [("problem.py", calls[0][1])], calls
+             if isinstance(node, ast.Call) and (getattr(node.func, "attr", None) in PROJECTIONS
+                                                or getattr(node.func, "id", None) in PROJECTIONS)]
+    assert len(calls) == 1 and calls[0][0] == "problem.py", calls
 
 
 def test_functions_are_short_with_few_positional_parameters():
