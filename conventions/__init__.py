@@ -3,7 +3,7 @@
 Public API (see README and docs/conventions.md)::
 
     from conventions import Interior, Exterior, Camera
-    conventions.rotations.names()
+    conventions.rotations.names(), conventions.interior.names()
     conventions.to_opencv / from_opencv, to_colmap / from_colmap, to_gtsam / from_gtsam
 
 The names load on first use (PEP 562): ``import conventions`` imports no submodule, so it loads
@@ -30,6 +30,7 @@ _LAZY_NAMES: dict[str, str] = {
     "OpenCVDistortion": ".distortion", "BrownDistortion": ".distortion",
     "Block": ".blocks", "BlockOptions": ".blocks", "make_block": ".blocks",
     "adjust": ".adjustment", "AdjustmentResult": ".adjustment", "AdjustmentError": ".adjustment",
+    "AdjustOptions": ".adjustment",
     "resect": ".resection", "resect_batch": ".resection", "resect_robust": ".resection",
     "ResectionResult": ".resection", "ResectionError": ".resection",
 }
@@ -38,15 +39,15 @@ __all__ = [
     "rotations", "Interior", "Exterior", "Camera", "BehindCameraError", "jacobians", "jacobians_batch", "analytic", "matrix_model",
     "to_opencv", "from_opencv", "to_colmap", "from_colmap", "to_gtsam", "from_gtsam", "Block", "BlockOptions", "make_block", "adjust", "AdjustmentResult", "AdjustmentError",
     "resect", "resect_batch", "resect_robust", "ResectionResult", "ResectionError", "__version__",
-    "distortion", "OpenCVDistortion", "BrownDistortion",
+    "distortion", "OpenCVDistortion", "BrownDistortion", "interior", "AdjustOptions",
 ]
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time the names load on first use
-    from . import analytic, distortion, matrix_model, rotations
+    from . import analytic, distortion, interior, matrix_model, rotations
     from .adapters.colmap import from_colmap, to_colmap
     from .adapters.gtsam import from_gtsam, to_gtsam
     from .adapters.opencv import from_opencv, to_opencv
-    from .adjustment import AdjustmentError, AdjustmentResult, adjust
+    from .adjustment import AdjustOptions, AdjustmentError, AdjustmentResult, adjust
     from .blocks import Block, BlockOptions, make_block
     from .camera import BehindCameraError, Camera, Exterior, Interior
     from .distortion import BrownDistortion, OpenCVDistortion

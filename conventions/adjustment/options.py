@@ -13,9 +13,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..interior import PINHOLE
 from .losses import LOSSES
 
-INTERIOR_PARAMS = ("f", "x0", "y0")
+#: the interior parameters the adjustment can refine: the pinhole model's, in its order
+INTERIOR_PARAMS = PINHOLE.params
 
 #: the options chosen among names, with their allowed values in the order the messages give them
 CHOICES = {
