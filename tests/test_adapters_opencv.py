@@ -130,3 +130,10 @@ def test_property_random_cameras_project_alike_in_opencv(system, seed, utm):
     X = conversions.grid_points(cam, rng.uniform(50, 2000), n=(4, 3))
     ours, theirs = conversions.library_pixels("opencv", cam, X, conversions.UTM_OFFSET if utm else None)
     assert np.abs(ours - theirs).max() <= TOL_PX
+
+
+@pytest.mark.parametrize("values", [np.zeros(6), np.full(6, 0.01)])
+def test_a_distortion_vector_of_a_count_opencv_does_not_know_is_refused_zero_or_not(values):
+    K = np.array([[1000.0, 0.0, 320.0], [0.0, 1000.0, 240.0], [0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="OpenCV distCoeffs must have 4, 5, 8, 12 or 14 values, got 6"):
+        from_opencv(K, values, np.zeros(3), np.zeros(3), pixel_size=0.005, width=640, height=480)

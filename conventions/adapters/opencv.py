@@ -65,8 +65,8 @@ def _interior_from_K(K, dist, *, pixel_size, width, height, convention: str) -> 
     distortion = None
     if dist is not None:
         d = as_float_array(dist, "dist", (np.asarray(dist).shape[-1] if np.ndim(dist) else 1,)).ravel()
-        if np.any(d != 0.0):
-            distortion = OpenCVDistortion.from_array(d)  # raises naming k4..k6, s1..s4, tau if non-zero
+        parsed = OpenCVDistortion.from_array(d)  # the count is checked even for zeros; k4..tau non-zero raise
+        distortion = None if parsed.is_zero() else parsed
     probe = Interior(1.0, pixel_size=pixel_size, width=width, height=height)
     x0, y0 = probe.pixel_to_photo(np.array([K[0, 2], K[1, 2]]), convention)
     return Interior(0.5 * (fx + fy) * probe.pixel_size, float(x0), float(y0), pixel_size=pixel_size, width=width,
