@@ -16,8 +16,9 @@ in the same run:
   called once per camera on that camera's points (OpenCV has no batched multi-camera form);
 - ``reference: store-only``: a loop that only writes the 160 B of outputs per observation (no
   reads, no arithmetic), with plain stores (each line is read before it is written) and with the
-  kernel's own non-temporal vector stores (``conventions._vector_stores``): a floor for any
-  implementation that returns these arrays with that kind of store;
+  kernel's own aligned non-temporal vector stores (``conventions.kernels.simd.v4store_block``,
+  kind ``"stream16"``): a floor for any implementation that returns these arrays with that kind
+  of store;
 - ``memcpy``: a large float64 array copy (``np.copyto``), the machine's memory bandwidth in
   this run, counted as bytes read + written per second.
 
@@ -54,7 +55,8 @@ import numpy as np
 
 from conventions import matrix_model as mm
 from conventions import rotations as rot
-from conventions._vector_stores import store2_stream, store4_stream, store_fence
+from conventions.kernels.simd import v4load, v4store_block
+from conventions.kernels.stores import store_fence
 from conventions.bench import summarize_times, time_call
 
 #: bytes moved per observation by jacobians_batch (see the module docstring)
@@ -122,15 +124,19 @@ def _store_only(xy, A, B):  # pragma: no cover - jitted
 
 
 @numba.njit(parallel=True, cache=True)
-def _store_only_streaming(xy, A, B):  # pragma: no cover - jitted
-    """The same 160 B per observation (p = 3 rows) with 2- and 4-wide non-temporal stores."""
-    for k in numba.prange(xy.shape[0]):
-        store2_stream(xy, k, 0, 1.0, 1.0)
-        store4_stream(B, k, 0, 1.0, 1.0, 1.0, 1.0)
-        store2_stream(B, k, 4, 1.0, 1.0)
-        store4_stream(A, k, 0, 1.0, 1.0, 1.0, 1.0)
-        store4_stream(A, k, 4, 1.0, 1.0, 1.0, 1.0)
-        store4_stream(A, k, 8, 1.0, 1.0, 1.0, 1.0)
+def _store_only_streaming(xy, A, B, ones):  # pragma: no cover - jitted
+    """The same 160 B per observation (p = 3 rows) with the kernel's own stores into 16-byte
+    aligned outputs: four rows at a time, non-temporal ``vmovntpd`` (``v4store_block``)."""
+    v = v4load(ones, 0)
+    for g in numba.prange(xy.shape[0] // 4):
+        k = 4 * g
+        v4store_block("stream16", xy, k, (v, v))
+        v4store_block("stream16", B, k, (v, v, v, v, v, v))
+        v4store_block("stream16", A, k, (v, v, v, v, v, v, v, v, v, v, v, v))
+    for k in range(xy.shape[0] // 4 * 4, xy.shape[0]):
+        xy[k, :] = 1.0
+        A[k, :] = 1.0
+        B[k, :] = 1.0
     store_fence()
 
 
@@ -206,10 +212,10 @@ def run(config: dict) -> list[dict]:
                              "threads": threads, "obs_per_s": K / t["median_s"],
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"],
                              "bandwidth_bound_s": bound_s, "fraction_of_bandwidth_bound": bound_s / t["median_s"]})
-            flat = (out[0], out[1].reshape(K, -1), out[2].reshape(K, -1))
-            for label, store in (("", _store_only), (", streaming stores", _store_only_streaming)):
-                store(*flat)
-                t = time_call(lambda: store(*flat), repeat=cfg.repeat, warmup=1)
+            flat = (out[0], out[1].reshape(K, -1), out[2].reshape(K, -1))  # 64-byte aligned: see ours()
+            for label, store, extra in (("", _store_only, ()), (", streaming stores", _store_only_streaming, (np.ones(4),))):
+                store(*flat, *extra)
+                t = time_call(lambda: store(*flat, *extra), repeat=cfg.repeat, warmup=1)
                 rows.append({**base, "contender": f"reference: store-only, 160 B/obs{label} [{threads} thread{'s' if threads > 1 else ''}]",
                              **t, "threads": threads, "obs_per_s": K / t["median_s"], "reference": True,
                              "speedup_vs_opencv": t_cv["median_s"] / t["median_s"]})

@@ -21,9 +21,6 @@ radians for angles.
 
 from __future__ import annotations
 
-import threading
-import types
-
 import numpy as np
 
 from . import rotations as _rot
@@ -166,203 +163,9 @@ def _observation_blocks_numpy(M, dM, positions, X, cam_idx, pt_idx):
     return xy_red, np.concatenate([-B, A_rot], axis=-1), B
 
 
-try:  # the fused kernel: one pass over the observations, no (K, 12, P) temporaries
-    import numba as _numba
-except ImportError:  # pragma: no cover - numba is a declared dependency
-    _numba = None
-
-#: observations per work unit of the fused kernel (a numba thread's share is whole chunks)
-_CHUNK = 4096
-
-#: observations by which the prefetch of the object points runs ahead of their use: far enough
-#: for a miss to the last-level cache to be served in time, near enough for the lines to still
-#: be in L1 (at 1e6 observations 16 to 64 gave the same, 256 was slower than no prefetch)
-_AHEAD = 32
-
-if _numba is not None:
-    from ._simd import prefetch, v4gather3, v4mask_not_negative, v4store_block, v4store_block_stream
-    from ._vector_stores import store_fence
-
-    # bound per compiled variant by _kernel_variant; these module-level values are the serial ones
-    _STREAM, _block = False, v4store_block
-
-    @_numba.njit(inline="always")
-    def _rotation_block(T, c, b):  # pragma: no cover - jitted
-        """Nine entries of camera c's table row from column b: K R^T (b = 0) or one
-        K dR^T/dtheta_q block (b = 9 + 9 q), row-major."""
-        return (T[c, b], T[c, b + 1], T[c, b + 2], T[c, b + 3], T[c, b + 4], T[c, b + 5],
-                T[c, b + 6], T[c, b + 7], T[c, b + 8])
-
-    @_numba.njit(inline="always")
-    def _rotation_columns(N, d1, d2, d3, xr, yr, inv):  # pragma: no cover - jitted
-        """eq 9 x eqs 11-13 for one rotation parameter: D_r = (K dR^T)[r, :] . (X - Xs), then
-        ((D_0 - x D_2) / lambda, (D_1 - y D_2) / lambda); scalars or f64x4 lanes alike."""
-        D0 = N[0] * d1 + N[1] * d2 + N[2] * d3
-        D1 = N[3] * d1 + N[4] * d2 + N[5] * d3
-        D2 = N[6] * d1 + N[7] * d2 + N[8] * d3
-        return (D0 - xr * D2) * inv, (D1 - yr * D2) * inv
-
-    @_numba.njit(inline="always")
-    def _projection(Mc, d1, d2, d3):  # pragma: no cover - jitted
-        """eq 5 and eq 14 from K R^T (``Mc``, row-major) and X - Xs: lambda, 1/lambda, reduced
-        x and y, and B's six entries (m_ri - xy_r m_3i) / lambda; scalars or f64x4 lanes alike."""
-        m0, m1, m2, m3, m4, m5, m6, m7, m8 = Mc
-        U = m0 * d1 + m1 * d2 + m2 * d3
-        V = m3 * d1 + m4 * d2 + m5 * d3
-        L = m6 * d1 + m7 * d2 + m8 * d3
-        inv = 1.0 / L
-        xr = U * inv
-        yr = V * inv
-        return (L, inv, xr, yr, (m0 - xr * m6) * inv, (m1 - xr * m7) * inv, (m2 - xr * m8) * inv,
-                (m3 - yr * m6) * inv, (m4 - yr * m7) * inv, (m5 - yr * m8) * inv)
-
-    @_numba.njit(inline="always")
-    def _scalar_run(T, p, c, X, pt_idx, k0, k1, xy, A, B, bad, ch):  # pragma: no cover - jitted
-        """Observations k0..k1-1 of camera c, one at a time (the scalar form of the kernel's
-        arithmetic)."""
-        P = 3 + p
-        o = 9 + 9 * p
-        Mc = _rotation_block(T, c, 0)
-        for k in range(k0, k1):
-            j = pt_idx[k]
-            d1 = X[j, 0] - T[c, o]
-            d2 = X[j, 1] - T[c, o + 1]
-            d3 = X[j, 2] - T[c, o + 2]
-            L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
-            if not L < 0.0 and bad[ch] < 0:
-                bad[ch] = k
-            xy[k, 0] = xr + T[c, o + 3]
-            xy[k, 1] = yr + T[c, o + 4]
-            B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], B[k, 5] = b0, b1, b2, b3, b4, b5
-            A[k, 0], A[k, 1], A[k, 2] = -b0, -b1, -b2
-            A[k, P], A[k, P + 1], A[k, P + 2] = -b3, -b4, -b5
-            for q in range(p):
-                A[k, 3 + q], A[k, P + 3 + q] = _rotation_columns(
-                    _rotation_block(T, c, 9 + 9 * q), d1, d2, d3, xr, yr, inv)
-
-    def _observation_blocks_kernel(T, p, X, cam_idx, pt_idx, xy, A, B):  # pragma: no cover - jitted
-        """Fused eq 9 x eqs 10-13 and eq 14, the arithmetic of :func:`_observation_blocks_numpy`.
-
-        T ``(C, 9 + 9 p + 5)``: per camera K R^T (row-major), K dR^T/dtheta_q (q-major, each
-        row-major), Xs, x0, y0 (see :func:`_camera_table`). Writes xy ``(K, 2)`` (principal point
-        added), A ``(K, 2 (3 + p))``, B ``(K, 6)`` (row-major views of the (K, 2, n) outputs).
-        Returns, per chunk, the first observation with lambda >= 0 (or NaN), -1 if none, and
-        the first observation whose camera or point index is out of range, -1 if none (checked
-        here, in the pass that reads them, rather than by separate reductions before the call).
-        Parallel over chunks of ``_CHUNK`` observations (numba threads; ``numba.set_num_threads``).
-
-        Per chunk: (1) check the index ranges; (2) per run of observations of one camera, the
-        camera's constants are hoisted and four observations at a time, from a multiple of four
-        on, are evaluated in registers (:mod:`._simd`: no intermediate goes through memory, so
-        the arithmetic overlaps the draining of the stores), transposed and written row after row
-        in address order (``_block``: with outputs starting on a cache line, each group writes
-        whole lines), non-temporal in the ``_STREAM`` variant. The object points are read where
-        they are, prefetched ``_AHEAD`` observations before their use: a prefetch retires at once,
-        so the misses of the random access are in flight while the arithmetic and the stores go
-        on (a separate gather pass into a buffer cost about 3 of 10 ms on 2 threads at 1e6
-        observations). The observations of a run before its first and after its last group,
-        and every observation of a system with other than 3 or 4 parameters, take the scalar
-        form (:func:`_scalar_run`). Both forms
-        evaluate the same expressions (:func:`_projection`, :func:`_rotation_columns`).
-        """
-        K = cam_idx.shape[0]
-        nC = T.shape[0]
-        nP = X.shape[0]
-        P = 3 + p
-        o = 9 + 9 * p
-        nch = (K + _CHUNK - 1) // _CHUNK
-        Xf = X.reshape(-1)  # (X, Y, Z) after (X, Y, Z)
-        bad = np.full(nch, -1, np.int64)
-        bad_index = np.full(nch, -1, np.int64)
-        for ch in _numba.prange(nch):
-            s = ch * _CHUNK
-            e = min(s + _CHUNK, K)
-            for k in range(s, e):  # the index ranges, before any is used
-                j = pt_idx[k]
-                c = cam_idx[k]
-                if j < 0 or j >= nP or c < 0 or c >= nC:
-                    if bad_index[ch] < 0:
-                        bad_index[ch] = k
-                elif k < s + _AHEAD:
-                    prefetch(Xf, 3 * j)
-                    prefetch(Xf, 3 * j + 2)
-            if bad_index[ch] >= 0:
-                continue
-            a = s
-            while a < e:
-                c = cam_idx[a]
-                r = a + 1
-                while r < e and cam_idx[r] == c:
-                    r += 1
-                i = a
-                if p == 3 or p == 4:
-                    Mc = _rotation_block(T, c, 0)
-                    N0 = _rotation_block(T, c, 9)
-                    N1 = _rotation_block(T, c, 18)
-                    N2 = _rotation_block(T, c, 27)
-                    N3 = _rotation_block(T, c, 9 + 9 * (p - 1))  # p = 3: N2 again, unused
-                    X0, X1, X2 = T[c, o], T[c, o + 1], T[c, o + 2]
-                    px, py = T[c, o + 3], T[c, o + 4]
-                    i = min((a + 3) & ~3, r)  # groups start at multiples of 4 (cache-line aligned rows)
-                    _scalar_run(T, p, c, X, pt_idx, a, i, xy, A, B, bad, ch)
-                    while i + 4 <= r:
-                        if i + _AHEAD + 4 <= e:  # the points of the group _AHEAD observations on
-                            for q in range(i + _AHEAD, i + _AHEAD + 4):
-                                prefetch(Xf, 3 * pt_idx[q])
-                                prefetch(Xf, 3 * pt_idx[q] + 2)  # a point may straddle two lines
-                        Px, Py, Pz = v4gather3(Xf, 3 * pt_idx[i], 3 * pt_idx[i + 1], 3 * pt_idx[i + 2], 3 * pt_idx[i + 3])
-                        d1 = Px - X0
-                        d2 = Py - X1
-                        d3 = Pz - X2
-                        L, inv, xr, yr, b0, b1, b2, b3, b4, b5 = _projection(Mc, d1, d2, d3)
-                        nonneg = v4mask_not_negative(L)
-                        if nonneg != 0 and bad[ch] < 0:
-                            lane = 0
-                            while not (nonneg >> lane) & 1:
-                                lane += 1
-                            bad[ch] = i + lane
-                        x0_, y0_ = _rotation_columns(N0, d1, d2, d3, xr, yr, inv)
-                        x1_, y1_ = _rotation_columns(N1, d1, d2, d3, xr, yr, inv)
-                        x2_, y2_ = _rotation_columns(N2, d1, d2, d3, xr, yr, inv)
-                        # each output's rows of the four observations in address order
-                        _block(xy, i, (xr + px, yr + py))
-                        _block(B, i, (b0, b1, b2, b3, b4, b5))
-                        if p == 3:  # A rows: -b_x (3), x rotation (p), -b_y (3), y rotation (p)
-                            _block(A, i, (-b0, -b1, -b2, x0_, x1_, x2_, -b3, -b4, -b5, y0_, y1_, y2_))
-                        else:
-                            x3_, y3_ = _rotation_columns(N3, d1, d2, d3, xr, yr, inv)
-                            _block(A, i, (-b0, -b1, -b2, x0_, x1_, x2_, x3_, -b3, -b4, -b5, y0_, y1_, y2_, y3_))
-                        i += 4
-                _scalar_run(T, p, c, X, pt_idx, i, r, xy, A, B, bad, ch)
-                a = r
-            if _STREAM:
-                store_fence()
-        return bad, bad_index
-
-    _KERNEL_PY = _observation_blocks_kernel
-
-    def _kernel_variant(name: str, stream: bool, parallel: bool):
-        """The kernel source compiled with its store functions bound (globals are compile-time
-        constants in numba); distinct names keep the on-disk caches apart."""
-        glb = {**_KERNEL_PY.__globals__, "_STREAM": stream, "_block": v4store_block_stream if stream else v4store_block}
-        fn = types.FunctionType(_KERNEL_PY.__code__, glb, name)
-        fn.__qualname__ = name
-        fn.__doc__ = _KERNEL_PY.__doc__
-        return _numba.njit(parallel=parallel, cache=True, boundscheck=False, nogil=True, error_model="numpy")(fn)
-
-    # three compiled variants: threads pay off only for large batches (a resection's few points
-    # must not wake a thread pool); streaming stores only for large outputs into buffers the
-    # caller passed (reused, already faulted in: a fresh allocation's pages are zeroed through
-    # the cache on first touch, and a small output is read back soon from the cache that
-    # non-temporal stores bypass). error_model="numpy": 1/lambda at lambda = 0 gives inf (that
-    # observation is reported through `bad`) instead of raising.
-    _observation_blocks_kernel = _kernel_variant("_observation_blocks_parallel", False, True)
-    _observation_blocks_streaming = _kernel_variant("_observation_blocks_streaming", True, True)
-    _observation_blocks_serial = _kernel_variant("_observation_blocks_serial", False, False)
-
-#: observations from which jacobians_batch runs the parallel kernel
-PARALLEL_MIN_OBSERVATIONS = 16 * _CHUNK
-_PARALLEL_LOCK = threading.Lock()
+#: observations from which jacobians_batch runs the parallel kernel: 16 of its work units
+#: (``conventions.kernels.jacobian.CHUNK``); below, waking the threads costs more than they save
+PARALLEL_MIN_OBSERVATIONS = 16 * 4096
 
 
 def _camera_table(M, dM, positions, x0, y0) -> np.ndarray:
@@ -436,7 +239,8 @@ def jacobians_batch(
         (a solver's buffers, reused between iterations); they are filled and returned. The
         arrays an earlier call returned are the fastest choice: they start on a 64-byte cache
         line, so each group of four observations writes whole lines (any other alignment gives
-        the same values, with partial lines at the groups' ends).
+        the same values, with partial lines at the groups' ends, and buffers not on 16 bytes
+        take scalar non-temporal stores instead of vector ones).
 
     Returns
     -------
@@ -449,10 +253,10 @@ def jacobians_batch(
     :func:`_observation_blocks_numpy` (no compiled code), for a solver's reference path.
 
     The per-camera quantities (M, dM_dparams) are formed with NumPy; the per-observation part
-    runs in one fused numba kernel (:func:`_observation_blocks_kernel`, parallel over chunks from
-    ``PARALLEL_MIN_OBSERVATIONS`` observations on, serial below; into ``out`` buffers of such
-    batches with non-temporal stores, which skip reading the lines they overwrite) with the same arithmetic
-    as the NumPy reference :func:`_observation_blocks_numpy`, in the centred form
+    runs in one fused numba kernel (:mod:`conventions.kernels.jacobian`, parallel over chunks
+    from ``PARALLEL_MIN_OBSERVATIONS`` observations on, serial below; into ``out`` buffers of
+    such batches with non-temporal stores, which skip reading the lines they overwrite) with the
+    same arithmetic as the NumPy reference :func:`_observation_blocks_numpy`, in the centred form
     ``K R^T (X - Xs)`` (:func:`_centred_blocks`), which keeps full precision for UTM-sized
     coordinates.
     """
@@ -499,14 +303,10 @@ def jacobians_batch(
         args = (_camera_table(M, dM, pos, x0, y0), sys_.n_params, np.ascontiguousarray(X),
                 cam_idx.astype(np.intp, copy=False), pt_idx.astype(np.intp, copy=False),
                 xy, A.reshape(K, 2 * P), B.reshape(K, 6))
-        if K >= PARALLEL_MIN_OBSERVATIONS:
-            # one parallel launch at a time: numba's workqueue layer (the fallback where neither
-            # TBB nor OpenMP is present) aborts on concurrent launches from several Python threads
-            kernel = _observation_blocks_streaming if out is not None else _observation_blocks_kernel
-            with _PARALLEL_LOCK:
-                bad, bad_index = kernel(*args)
-        else:
-            bad, bad_index = _observation_blocks_serial(*args)
+        from .kernels import jacobian as _kernel  # numba loads on the first compiled call
+
+        parallel = K >= PARALLEL_MIN_OBSERVATIONS
+        bad, bad_index = _kernel.observation_blocks(*args, parallel=parallel, stream=parallel and out is not None)
         if np.any(bad_index >= 0):  # the outputs are incomplete; name the bad indices
             _check_index_ranges(cam_idx, pt_idx, C, X.shape[0])
         bad = int(bad[bad >= 0].min()) if np.any(bad >= 0) else -1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -408,3 +410,81 @@ def test_numpy_backend_is_the_reference_path_and_agrees_with_the_kernel(system, 
         mm.jacobians_batch(f, pos, rots, system, X, ci, pi, backend="cuda")
     with pytest.raises(ValueError, match=r"pt_idx out of range \[0, "):
         mm.jacobians_batch(f, pos, rots, system, X, ci, pi + X.shape[0], backend="numpy")
+
+
+# -- the compiled kernel's machine code ---------------------------------------------------------
+
+_PACKED_NONTEMPORAL = re.compile(r"^\s+v?movntp[ds]\s", re.M)  # movntpd / vmovntpd (LLVM may spell it ps)
+_SCALAR_NONTEMPORAL = re.compile(r"^\s+movnti[lq]?\s", re.M)
+_ANY_NONTEMPORAL = re.compile(r"^\s+v?movnt\w*\s", re.M)
+
+
+@pytest.fixture(scope="module")
+def kernel_asm():
+    """The assembly of each variant the Jacobian kernel runs, compiled afresh (numba shows no
+    machine code for a function loaded from its on-disk cache)."""
+    numba = pytest.importorskip("numba")
+    from conventions.kernels import jacobian as kj
+
+    f2, i1 = numba.types.Array(numba.float64, 2, "C"), numba.types.Array(numba.intp, 1, "C")
+    signature = (f2, numba.int64, f2, i1, i1, f2, f2, f2)
+    asm = {}
+    for stores, parallel in kj._VARIANTS:
+        kernel = kj._compile(stores, parallel, cache=False)
+        kernel.compile(signature)
+        asm[stores, parallel] = kernel.inspect_asm(signature)
+    return asm
+
+
+def test_streaming_kernel_writes_aligned_vector_non_temporal_stores(kernel_asm):
+    # what docs/architecture.md claims: into 16-byte aligned out= buffers of large batches the
+    # kernel writes its groups with movntpd / vmovntpd, not with scalar movnti
+    asm = kernel_asm["stream16", True]
+    assert len(_PACKED_NONTEMPORAL.findall(asm)) >= 40  # p = 3: 40 per group of four (xy 4, B 12, A 24)
+    assert not _SCALAR_NONTEMPORAL.search(asm)
+
+
+def test_misaligned_streaming_kernel_writes_movnti(kernel_asm):
+    asm = kernel_asm["stream", True]
+    assert len(_SCALAR_NONTEMPORAL.findall(asm)) >= 80  # p = 3: 80 per group of four
+    assert not _PACKED_NONTEMPORAL.search(asm)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_plain_kernel_has_no_non_temporal_store(kernel_asm, parallel):
+    asm = kernel_asm["plain", parallel]
+    assert not _ANY_NONTEMPORAL.search(asm)
+    assert re.search(r"^\s+vmovupd\s+%[yz]mm\d+, ", asm, re.M)  # the groups' vector stores
+
+
+def test_the_variant_follows_the_call(monkeypatch):
+    # allocated outputs: plain stores; out= of a large batch: non-temporal, packed where every
+    # row starts on 16 bytes, movnti otherwise; small batches: the serial plain kernel
+    from conventions.kernels import jacobian as kj
+
+    rng = np.random.default_rng(14)
+    K = mm.PARALLEL_MIN_OBSERVATIONS + 3
+    pos, X, ci, pi = random_block(rng, C=3, P=500, K=K)
+    rots = np.zeros((3, 3))
+    seen = []
+    real = kj.variant
+    monkeypatch.setattr(kj, "variant", lambda *a: seen.append(real(*a)) or seen[-1])
+
+    def buffers(offset):
+        def one(shape):
+            raw = np.empty(int(np.prod(shape)) + 8)
+            start = (-raw.ctypes.data % 64) // 8 + offset
+            return raw[start:start + int(np.prod(shape))].reshape(shape)
+        return one((K, 2)), one((K, 2, 6)), one((K, 2, 3))
+
+    ref = mm.jacobians_batch(100.0, pos, rots, "phi-omega-kappa", X, ci, pi)
+    for out in (buffers(0), buffers(2), buffers(1)):
+        got = mm.jacobians_batch(100.0, pos, rots, "phi-omega-kappa", X, ci, pi, out=out)
+        assert all(np.array_equal(g, r) for g, r in zip(got, ref))
+    mm.jacobians_batch(100.0, pos, rots, "phi-omega-kappa", X, ci[:100], pi[:100])
+    assert seen == [kj._VARIANTS[key] for key in (("plain", True), ("stream16", True), ("stream16", True),
+                                                   ("stream", True), ("plain", False))]
+    with pytest.raises(ValueError, match="stream=True needs parallel=True"):
+        kj.variant(False, True, *ref)
+    with pytest.raises(ValueError, match=r"stores must be one of \('plain', 'stream16', 'stream'\), got 'nt'"):
+        kj._compile("nt", True)

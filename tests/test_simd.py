@@ -1,12 +1,12 @@
-"""The f64x4 vector type (conventions._simd): each lane does what NumPy's scalar IEEE arithmetic
+"""The f64x4 vector type (conventions.kernels.simd): each lane does what NumPy's scalar IEEE arithmetic
 does, and the transposing block store writes exactly what element-wise assignment writes."""
 
 import numba
 import numpy as np
 import pytest
 
-from conventions._simd import prefetch, v4gather3, v4load, v4mask_not_negative, v4store_block, v4store_block_stream
-from conventions._vector_stores import store_fence
+from conventions.kernels.simd import prefetch, v4gather3, v4load, v4mask_not_negative, v4store_block
+from conventions.kernels.stores import store_fence
 
 
 @numba.njit
@@ -14,7 +14,7 @@ def _arithmetic(a, b, out):
     x = v4load(a, 0)
     y = v4load(b, 1)  # an unaligned load (8 bytes in)
     cols = (x + y, x - y, x * y, x / y, -x, 2.5 * x, x - 3, 7.0 / y, y + 1.5, x * 0.1 - y / 3.0)
-    v4store_block(out, 0, cols)
+    v4store_block("plain", out, 0, cols)
 
 
 def test_lanes_are_the_scalar_ieee_operations():
@@ -36,7 +36,7 @@ def _gather(pts, idx, out):
     for k in range(idx.size):
         prefetch(flat, 3 * idx[k])  # a hint only: the values below must not change
     x, y, z = v4gather3(flat, 3 * idx[0], 3 * idx[1], 3 * idx[2], 3 * idx[3])
-    v4store_block(out, 0, (x, y, z))
+    v4store_block("plain", out, 0, (x, y, z))
 
 
 def test_gather3_puts_four_points_into_lanes():
@@ -63,35 +63,61 @@ def test_not_negative_mask_flags_zero_positive_and_nan_lanes(values, bits):
     assert _mask(a) == bits == sum(1 << i for i in range(4) if not a[i] < 0)
 
 
-def _make_writer(m, stream):
+def _make_writer(m, kind):
     """A jitted ``write(out, src, k)``: the block store of m columns, column c = src[4c:4c + 4]
     (numba builds tuples of compile-time length only: one source per width)."""
     src = "\n".join([
         "def write(out, src, k):",
         "    cols = (" + ", ".join(f"v4load(src, {4 * c})" for c in range(m)) + ",)",
-        "    store(out, k, cols)",
+        f"    v4store_block({kind!r}, out, k, cols)",
         "    store_fence()",
     ])
-    env = {"v4load": v4load, "store": v4store_block_stream if stream else v4store_block, "store_fence": store_fence}
+    env = {"v4load": v4load, "v4store_block": v4store_block, "store_fence": store_fence}
     exec(src, env)
     return numba.njit(env["write"])
+
+
+def _line_buffer(n, offset):
+    """n float64 (-7.0) starting ``offset`` elements past a 64-byte line, and the whole buffer."""
+    raw = np.full(n + 8 + offset, -7.0)
+    start = (-raw.ctypes.data % 64) // 8
+    return raw[start + offset:start + offset + n], raw[start:start + offset]
 
 
 @pytest.mark.parametrize("stream", [False, True])
 @pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 7, 12, 14])
 @pytest.mark.parametrize("offset", [0, 1, 2])  # 0, 8 and 16 bytes past the buffer's start
 def test_block_store_equals_elementwise_assignment(stream, m, offset):
+    # "stream": the non-temporal form for any alignment (movnti)
     rng = np.random.default_rng(m)
     src = rng.normal(size=4 * m)  # column c = src[4c:4c + 4], lane l = row k + l
     width = m + 3
     raw = np.full(offset + 9 * width, -7.0)
     out = raw[offset:].reshape(9, width)
-    write = _make_writer(m, stream)
+    write = _make_writer(m, "stream" if stream else "plain")
     write(out, src, 3)
     want = np.full((9, width), -7.0)
     want[3:7, :m] = src.reshape(m, 4).T
     np.testing.assert_array_equal(out, want, err_msg=f"m={m} stream={stream} offset={offset}")
     assert np.all(raw[:offset] == -7.0)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 7, 12, 14])
+@pytest.mark.parametrize("offset", [0, 2, 6])  # 0, 16 and 48 bytes past a cache line
+@pytest.mark.parametrize("pad", [0, 2])  # rows of m, m + 1 (even) or m + 2, m + 3 columns
+def test_aligned_streaming_block_store_equals_elementwise_assignment(m, offset, pad):
+    # "stream16" (movntpd) needs a 16-byte aligned start and rows of an even number of columns
+    rng = np.random.default_rng(100 + m)
+    src = rng.normal(size=4 * m)
+    width = m + pad + m % 2
+    flat, before = _line_buffer(9 * width, offset)
+    out = flat.reshape(9, width)
+    assert out.ctypes.data % 16 == 0 and width % 2 == 0
+    _make_writer(m, "stream16")(out, src, 3)
+    want = np.full((9, width), -7.0)
+    want[3:7, :m] = src.reshape(m, 4).T
+    np.testing.assert_array_equal(out, want, err_msg=f"m={m} offset={offset} width={width}")
+    assert np.all(before == -7.0)
 
 
 def test_wrong_argument_types_are_refused_at_compile_time():
@@ -104,7 +130,15 @@ def test_wrong_argument_types_are_refused_at_compile_time():
 
     @numba.njit
     def bad_store(a, b):
-        v4store_block(a, 0, (1.0, 2.0))
+        v4store_block("plain", a, 0, (1.0, 2.0))
 
     with pytest.raises(TypeError, match=r"tuple of f64x4 columns, got UniTuple\(float64 x 2\)"):
         bad_store(np.zeros((4, 2)), np.zeros(4))
+
+    @numba.njit
+    def bad_kind(a, src):
+        v4store_block("streaming", a, 0, (v4load(src, 0),))
+
+    with pytest.raises(TypeError, match=r"literal kind, one of \['plain', 'stream', 'stream16'\], got "
+                                        r"Literal\[str\]\(streaming\)"):
+        bad_kind(np.zeros((4, 2)), np.zeros(4))

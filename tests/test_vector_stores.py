@@ -4,7 +4,7 @@ import numba
 import numpy as np
 import pytest
 
-from conventions._vector_stores import store2, store2_stream, store4, store4_stream, store_fence
+from conventions.kernels.stores import store2, store2_stream, store4, store4_stream, store_fence
 
 
 @numba.njit

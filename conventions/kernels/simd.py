@@ -16,11 +16,15 @@ kernel needs:
   ``-``: lane-wise IEEE operations, exactly the scalar ones (no reassociation, no contraction
   into fused multiply-adds), so a lane holds what the scalar expression gives;
 - ``v4mask_not_negative(v)``: a 4-bit mask of the lanes where ``not (v < 0)`` (NaN included);
-- ``v4store_block(a, k, cols)``: ``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for
-  l = 0..3, ``m = len(cols)``: the four rows are transposed in registers (4 x 4 blocks, then
-  pairs, then singles) and stored row after row in address order, so each cache line is
-  completed by consecutive stores; ``v4store_block_stream`` tags those stores ``!nontemporal``
-  (see :mod:`._vector_stores`).
+- ``v4store_block(kind, a, k, cols)``: ``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for
+  l = 0..3, ``m = len(cols)``, row after row in address order, so each cache line is completed
+  by consecutive stores. ``kind`` is a compile-time string: ``"plain"`` transposes the four rows
+  in registers (4 x 4 blocks, then pairs, then singles) and writes them with unaligned vector
+  stores (``vmovupd``); ``"stream16"`` does the same transposes and writes non-temporal
+  ``movntpd`` / ``vmovntpd`` (16 bytes each), which fault on an address that is not 16-byte
+  aligned: the caller guarantees that ``a`` starts on 16 bytes and that its rows are a multiple
+  of 16 bytes long; ``"stream"`` writes non-temporal at any alignment, one ``movnti`` per
+  element taken straight from its lane (a scalar store needs no transposes).
 
 No bounds are checked (the kernel indexes within its own loops). On targets without 256-bit
 vectors LLVM splits the type into narrower registers, with the same results.
@@ -35,12 +39,15 @@ from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic, models, overload, register_model
 
-from ._vector_stores import check_2d, store_vector
+from .stores import check_2d, store_vector
 
-__all__ = ["f64x4", "prefetch", "v4gather3", "v4load", "v4mask_not_negative", "v4store_block", "v4store_block_stream"]
+__all__ = [
+    "BLOCK_KINDS", "f64x4", "prefetch", "v4gather3", "v4load", "v4mask_not_negative", "v4store_block",
+]
 
 _VTY = ir.VectorType(ir.DoubleType(), 4)
 _I32 = ir.IntType(32)
+_I64 = ir.IntType(64)
 
 
 class F64x4(types.Type):
@@ -200,51 +207,84 @@ def _shuffle(builder, a, b, mask):
     return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(_I32, len(mask)), mask))
 
 
-def _block_codegen(stream):
-    def codegen(context, builder, signature, args):
-        aryty, _, colsty = signature.args
-        cols = cgutils.unpack_tuple(builder, args[2], len(colsty))
-        m = len(cols)
-        rows = [[] for _ in range(4)]  # per row: (column, vector) pieces in address order
-        g = 0
-        while g + 4 <= m:
-            a0, a1, a2, a3 = cols[g:g + 4]
-            t0 = _shuffle(builder, a0, a1, [0, 4, 2, 6])
-            t1 = _shuffle(builder, a0, a1, [1, 5, 3, 7])
-            t2 = _shuffle(builder, a2, a3, [0, 4, 2, 6])
-            t3 = _shuffle(builder, a2, a3, [1, 5, 3, 7])
-            for lane, (x, y, lo) in enumerate(((t0, t2, True), (t1, t3, True), (t0, t2, False), (t1, t3, False))):
-                rows[lane].append((g, _shuffle(builder, x, y, [0, 1, 4, 5] if lo else [2, 3, 6, 7])))
-            g += 4
-        if g + 2 <= m:
-            for lane in range(4):
-                rows[lane].append((g, _shuffle(builder, cols[g], cols[g + 1], [lane, 4 + lane])))
-            g += 2
-        if g < m:
-            for lane in range(4):
-                rows[lane].append((g, _shuffle(builder, cols[g], cols[g], [lane])))
+def _transposed_rows(builder, cols):
+    """Per lane (row), the ``(column, vector)`` pieces of that row in address order: 4 x 4 blocks
+    transposed with two rounds of shuffles, then a pair, then a single."""
+    m = len(cols)
+    rows = [[] for _ in range(4)]
+    g = 0
+    while g + 4 <= m:
+        a0, a1, a2, a3 = cols[g:g + 4]
+        t0 = _shuffle(builder, a0, a1, [0, 4, 2, 6])
+        t1 = _shuffle(builder, a0, a1, [1, 5, 3, 7])
+        t2 = _shuffle(builder, a2, a3, [0, 4, 2, 6])
+        t3 = _shuffle(builder, a2, a3, [1, 5, 3, 7])
+        for lane, (x, y, lo) in enumerate(((t0, t2, True), (t1, t3, True), (t0, t2, False), (t1, t3, False))):
+            rows[lane].append((g, _shuffle(builder, x, y, [0, 1, 4, 5] if lo else [2, 3, 6, 7])))
+        g += 4
+    if g + 2 <= m:
         for lane in range(4):
-            kk = builder.add(args[1], ir.Constant(args[1].type, lane))
-            for j, vec in rows[lane]:
-                ptr = _element_pointer(context, builder, aryty, args[0], [kk, ir.Constant(args[1].type, j)])
-                store_vector(builder, vec, ptr, stream)
+            rows[lane].append((g, _shuffle(builder, cols[g], cols[g + 1], [lane, 4 + lane])))
+        g += 2
+    if g < m:
+        for lane in range(4):
+            rows[lane].append((g, builder.extract_element(cols[g], _I32(lane))))
+    return rows
+
+
+def _lane_rows(builder, cols):
+    """Per lane (row), every element as its own ``(column, i64)`` piece: no shuffles. The bits
+    are stored as an integer because x86 has a non-temporal store from an integer register
+    (``movnti``) and none for a lone double (LLVM drops the hint on a double store)."""
+    return [[(j, builder.bitcast(builder.extract_element(col, _I32(lane)), _I64)) for j, col in enumerate(cols)]
+            for lane in range(4)]
+
+
+#: per kind of block store (:func:`v4store_block`): (pieces of each row, non-temporal,
+#: alignment promised to LLVM)
+_BLOCK_KINDS = {
+    "plain": (_transposed_rows, False, 8),
+    "stream16": (_transposed_rows, True, 16),
+    "stream": (_lane_rows, True, 8),
+}
+BLOCK_KINDS = tuple(_BLOCK_KINDS)
+
+
+def _block_codegen(kind):
+    pieces, nontemporal, align = _BLOCK_KINDS[kind]
+
+    def codegen(context, builder, signature, args):
+        _, aryty, _, colsty = signature.args
+        ary, k, packed = args[1:]
+        cols = cgutils.unpack_tuple(builder, packed, len(colsty))
+        for lane, row in enumerate(pieces(builder, cols)):
+            kk = builder.add(k, ir.Constant(k.type, lane))
+            for j, value in row:
+                ptr = _element_pointer(context, builder, aryty, ary, [kk, ir.Constant(k.type, j)])
+                if nontemporal and not isinstance(value.type, (ir.VectorType, ir.IntType)):
+                    value = builder.bitcast(value, _I64)  # a lone double: movnti (see _lane_rows)
+                store_vector(builder, value, ptr, nontemporal, align if isinstance(value.type, ir.VectorType) else 8)
         return context.get_dummy_value()
 
     return codegen
 
 
-def _block_intrinsic(stream):
-    def block(typingctx, arr, k, cols):
-        check_2d(arr, "v4store_block needs")
-        if not (isinstance(cols, types.UniTuple) and isinstance(cols.dtype, F64x4)):
-            raise TypeError(f"v4store_block needs a tuple of f64x4 columns, got {cols}")
-        return types.void(arr, k, cols), _block_codegen(stream)
+@intrinsic(prefer_literal=True)  # type `kind` as its literal first
+def v4store_block(typingctx, kind, arr, k, cols):
+    """``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for l = 0..3 (``m = len(cols)``, at most
+    the row width), row after row in address order (each cache line is completed by consecutive
+    stores). ``kind``, a compile-time string (a literal, or a constant a compiled closure holds),
+    picks the instructions:
 
-    return intrinsic(block)
-
-
-#: ``a[k + l, :m] = cols[0][l], ..., cols[m - 1][l]`` for l = 0..3 (``m = len(cols)``, at most
-#: the row width): transposed in registers, then stored row after row in address order (each
-#: cache line is completed by consecutive stores)
-v4store_block = _block_intrinsic(False)
-v4store_block_stream = _block_intrinsic(True)
+    - ``"plain"``: transposed in registers, unaligned vector stores (``vmovupd``);
+    - ``"stream16"``: transposed in registers, non-temporal ``movntpd`` / ``vmovntpd`` (a lone
+      last column ``movnti``): ``a`` must start on 16 bytes and have rows of an even number of
+      columns (the caller checks; a misaligned address faults);
+    - ``"stream"``: non-temporal at any alignment, one ``movnti`` per element, no transposes.
+    """
+    if not (isinstance(kind, types.StringLiteral) and kind.literal_value in _BLOCK_KINDS):
+        raise TypeError(f"v4store_block needs a literal kind, one of {sorted(_BLOCK_KINDS)}, got {kind}")
+    check_2d(arr, "v4store_block needs")
+    if not (isinstance(cols, types.UniTuple) and isinstance(cols.dtype, F64x4)):
+        raise TypeError(f"v4store_block needs a tuple of f64x4 columns, got {cols}")
+    return types.void(kind, arr, k, cols), _block_codegen(kind.literal_value)
