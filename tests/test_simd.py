@@ -1,6 +1,8 @@
 """The f64x4 vector type (conventions.kernels.simd): each lane does what NumPy's scalar IEEE arithmetic
 does, and the transposing block store writes exactly what element-wise assignment writes."""
 
+import re
+
 import numba
 import numpy as np
 import pytest
@@ -142,3 +144,20 @@ def test_wrong_argument_types_are_refused_at_compile_time():
     with pytest.raises(TypeError, match=r"literal kind, one of \['plain', 'stream', 'stream16'\], got "
                                         r"Literal\[str\]\(streaming\)"):
         bad_kind(np.zeros((4, 2)), np.zeros(4))
+
+
+@pytest.mark.parametrize("kind, instructions, count", [
+    ("plain", {"vmovupd", "vmovups"}, 8),  # per row one 32- and one 16-byte unaligned store
+    ("stream16", {"vmovntpd", "vmovntps"}, 12),  # per row three 16-byte aligned non-temporal
+    ("stream", {"movntiq"}, 24),  # per row six 8-byte non-temporal
+])  # (LLVM spells some double moves with the shorter ps encoding: the same bytes move)
+def test_each_block_store_kind_compiles_to_its_instructions(kind, instructions, count):
+    # the machine code of the three kinds: what kernels/jacobian.py and docs/architecture.md say
+    write = _make_writer(6, kind)  # B's six columns: a 4 x 4 block and a pair
+    out, _ = _line_buffer(9 * 6, 0)
+    write(out.reshape(9, 6), np.arange(24.0), 4)
+    asm = write.inspect_asm(write.signatures[0])
+    # stores into the array (register to memory, not the stack frame's %rsp)
+    stores = re.findall(r"^\s+(v?mov\w*)\s+%\w+, -?\d*\((?!%rsp)%\w+,%\w+,8\)", asm, re.M)
+    assert len(stores) == count, (kind, stores)
+    assert set(stores) <= instructions, (kind, stores)

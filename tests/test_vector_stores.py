@@ -1,5 +1,7 @@
 """The numba vector / streaming store intrinsics write exactly the elements plain indexing writes."""
 
+import re
+
 import numba
 import numpy as np
 import pytest
@@ -39,3 +41,29 @@ def test_non_float64_or_non_2d_arrays_are_refused_at_compile_time():
 
     with pytest.raises(TypeError, match=r"C-contiguous 2-D float64 array, got array\(float32, 2d, C\)"):
         bad(np.zeros((2, 2), np.float32))
+
+
+@numba.njit
+def _write_plain(out, v):
+    store4(out, 0, 0, v, v, v, v)
+    store2(out, 0, 4, v, v)
+
+
+@numba.njit
+def _write_stream(out, v):
+    store4_stream(out, 0, 0, v, v, v, v)
+    store2_stream(out, 0, 4, v, v)
+    store_fence()
+
+
+@pytest.mark.parametrize("write, instructions, count", [
+    (_write_plain, {"vmovupd", "vmovups"}, 2),  # one vector store each (LLVM may spell it ps)
+    (_write_stream, {"movntiq"}, 6),  # non-temporal at 8-byte alignment: one movnti per element
+])
+def test_stores_compile_to_what_the_module_says(write, instructions, count):
+    out = np.zeros((2, 6))
+    write(out, 2.5)
+    assert np.all(out[0] == 2.5) and np.all(out[1] == 0.0)
+    asm = write.inspect_asm(write.signatures[0])
+    stores = re.findall(r"^\s+(v?mov\w*)\s+%\w+, -?\d*\((?!%rsp)%\w+\)", asm, re.M)  # into the array
+    assert len(stores) == count and set(stores) <= instructions, stores
