@@ -111,7 +111,7 @@ def _opencv_inputs(cfg: BlockConfig, pos, angles, X, cam_idx, pt_idx):
     return per, K, dist
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(parallel=True)  # not cached: the harness loads this file under another module name
 def _store_only(xy, A, B):  # pragma: no cover - jitted
     """Write every output element once (constants): the store traffic of the kernel, no compute."""
     for k in numba.prange(xy.shape[0]):
@@ -123,7 +123,7 @@ def _store_only(xy, A, B):  # pragma: no cover - jitted
             B[k, i] = 1.0
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(parallel=True)  # not cached: the harness loads this file under another module name
 def _store_only_streaming(xy, A, B, ones):  # pragma: no cover - jitted
     """The same 160 B per observation (p = 3 rows) with the kernel's own stores into 16-byte
     aligned outputs: four rows at a time, non-temporal ``vmovntpd`` (``v4store_block``)."""
