@@ -19,9 +19,11 @@ import pytest
 
 from conventions import BehindCameraError, Camera, Exterior, Interior, ResectionError, resect, resect_batch, rotations
 from conventions import resection as RS
+from conventions.kernels import linalg as KL
+from conventions.kernels import resection as KE
+from conventions.kernels import rotations as KR
+from conventions.kernels import starts as KS
 from conventions.validation.resection import make_scene
-
-pytestmark = pytest.mark.skipif(RS._numba is None, reason="numba not installed")
 
 SYSTEMS = rotations.names()
 GEOMETRIES = ["nadir", "oblique", "terrestrial", "planar"]
@@ -75,11 +77,11 @@ def test_rotation_kernel_matches_registry(name):
     """R and dR/dp of the kernel are the registry's matrix and d_matrix (the formulas written out)."""
     rng = _rng("rot", name)
     sys_ = rotations.get(name)
-    code = RS._ROT_CODES[name]
+    code = KR.SYSTEM_CODES[name]
     for k in range(200):
         p = rng.uniform(-2.5, 2.5, 3) * (1e-4 if k % 5 == 0 else 1.0)  # include the axis-angle series branch
         R, D = np.empty((3, 3)), np.empty((3, 3, 3))
-        RS._nb_rotation(code, p, R, D)
+        KR.rotation(code, p, R, D)
         np.testing.assert_allclose(R, sys_.matrix(p), rtol=0, atol=2e-15, err_msg=f"{name} {p}")
         np.testing.assert_allclose(D, sys_.d_matrix(p), rtol=0, atol=5e-15, err_msg=f"{name} {p}")
 
@@ -88,7 +90,7 @@ def test_rotation_kernel_matches_registry(name):
 def test_from_matrix_kernel_matches_registry(name):
     rng = _rng("from", name)
     sys_ = rotations.get(name)
-    code = RS._OUT_QUATERNION if name == "quaternion" else RS._ROT_CODES[name]
+    code = KR.OUT_QUATERNION if name == "quaternion" else KR.SYSTEM_CODES[name]
     q = rng.normal(size=(300, 4))
     q[:3] = [[1, 0, 0, 0], [0, 1, 0, 0], [0.5, 0.5, 0.5, 0.5]]  # identity, 180 deg, 120 deg
     Rs = rotations.get("quaternion").matrix(q)
@@ -98,7 +100,7 @@ def test_from_matrix_kernel_matches_registry(name):
     expect = sys_.from_matrix(Rs, **kw)
     for R, e in zip(Rs, expect):
         out = np.zeros(4)
-        assert RS._nb_from_matrix(code, np.ascontiguousarray(R), out)
+        assert KR.from_matrix(code, np.ascontiguousarray(R), out)
         d = out[:e.size] - e
         if "kappa" in name:  # angles: +pi and -pi are one angle (a signed zero decides between them)
             d = (d + np.pi) % (2 * np.pi) - np.pi
@@ -109,13 +111,13 @@ def test_from_matrix_kernel_gimbal_lock_and_cayley_180():
     # the phi-omega-kappa lock (omega = 90 deg): kappa-zero, as the registry's fallback
     R = rotations.get("phi-omega-kappa").matrix(np.array([0.3, np.pi / 2, 0.4]))
     out = np.zeros(4)
-    assert RS._nb_from_matrix(0, R, out)
+    assert KR.from_matrix(0, R, out)
     np.testing.assert_allclose(out[:3], rotations.get("phi-omega-kappa").from_matrix(R, gimbal_lock="kappa-zero"),
                                atol=1e-12)
     assert out[2] == 0.0
     # a 180-degree rotation has no Cayley parameters: the kernel says so (the registry raises)
     R180 = np.diag([1.0, -1.0, -1.0])
-    assert not RS._nb_from_matrix(3, R180, out)
+    assert not KR.from_matrix(3, R180, out)
     with pytest.raises(ValueError, match="Cayley parameters are infinite"):
         rotations.get("cayley").from_matrix(R180)
 
@@ -128,7 +130,7 @@ def test_null_vector_against_lapack_eigh():
             B[:, 0] = B[:, 1:] @ rng.normal(size=11)
         A = B.T @ B
         out = np.empty(12)
-        RS._nb_null_vector(A, out)
+        KL.null_vector(A, out)
         ref = np.linalg.eigh(A)[1][:, 0]
         np.testing.assert_allclose(abs(out @ ref), 1.0, atol=1e-9, err_msg=str(k))
 
@@ -139,8 +141,8 @@ def test_compiled_dlt_start_equals_reference_dlt(geometry):
     ref = RS.dlt_start(sc.xy_photo, sc.X_world, sc.interior, system="omega-phi-kappa")
     origin = sc.X_world.mean(axis=0)
     p = np.zeros(6)
-    assert RS._nb_dlt_start(sc.xy_photo, sc.interior.x0, sc.interior.y0, sc.X_world - origin, 0, 25, sc.interior.f,
-                            RS._ROT_CODES["omega-phi-kappa"], p)
+    assert KS.dlt_start(sc.xy_photo, sc.interior.x0, sc.interior.y0, sc.X_world - origin, 0, 25, sc.interior.f,
+                            KR.SYSTEM_CODES["omega-phi-kappa"], p)
     np.testing.assert_allclose(p[:3] + origin, ref.position, rtol=0, atol=1e-9 * _scale(sc), err_msg=geometry)
     np.testing.assert_allclose(p[3:], ref.rotation, rtol=0, atol=1e-10, err_msg=geometry)
 
@@ -155,7 +157,7 @@ def test_jacobian_of_the_kernel_is_the_matrix_model():
         p = np.concatenate([ext.position, ext.rotation])
         N, g, v = np.zeros((6, 6)), np.zeros(6), np.empty((30, 2))
         w = np.ones((30, 2))
-        cost, behind = RS._nb_eval(p, RS._ROT_CODES[name], sc.xy_photo, sc.X_world, w, 0, 30, sc.interior.f,
+        cost, behind = KE.evaluate(p, KR.SYSTEM_CODES[name], sc.xy_photo, sc.X_world, w, 0, 30, sc.interior.f,
                                    sc.interior.x0, sc.interior.y0, v, N, g)
         xy, A, _ = jacobians_batch(np.array([sc.interior.f]), ext.position[None], ext.rotation[None], name, sc.X_world,
                                    np.zeros(30, dtype=int), np.arange(30), x0=np.array([sc.interior.x0]),
@@ -250,12 +252,12 @@ def test_compiled_batch_equals_reference(parallel):
     cam = np.concatenate([np.full(len(s.X_world), k) for k, s in enumerate(scenes)])
     perm = rng.permutation(len(cam))
     xy, X, cam = xy[perm], X[perm], cam[perm]
-    old = RS.PARALLEL_MIN_OBSERVATIONS
-    RS.PARALLEL_MIN_OBSERVATIONS = 10  # make this small block take the threaded path
+    old = RS.compiled.PARALLEL_MIN_OBSERVATIONS
+    RS.compiled.PARALLEL_MIN_OBSERVATIONS = 10  # make this small block take the threaded path
     try:
         fast = resect_batch(xy, X, cam, interiors, system="omega-phi-kappa", parallel=parallel)
     finally:
-        RS.PARALLEL_MIN_OBSERVATIONS = old
+        RS.compiled.PARALLEL_MIN_OBSERVATIONS = old
     ref = resect_batch(xy, X, cam, interiors, system="omega-phi-kappa", backend="numpy")
     assert [r.start for r in fast] == [r.start for r in ref] and {"dlt", "planar", "p3p"} <= set(r.start for r in fast)
     for k, (a, b) in enumerate(zip(fast, ref)):
@@ -276,7 +278,7 @@ def test_fallbacks_to_reference_path():
     np.testing.assert_array_equal(a.exterior.position, b.exterior.position)
     assert a.parameter_names[-1] == "f"
     local = rotations.right_perturbation(sc.truth.R)
-    assert RS._rot_code(local) is None
+    assert KR.system_code(local) is None
     a = resect(sc.xy_photo, sc.X_world, sc.interior, system=local)
     b = resect(sc.xy_photo, sc.X_world, sc.interior, system=local, backend="numpy")
     np.testing.assert_array_equal(a.exterior.position, b.exterior.position)
@@ -357,7 +359,7 @@ def test_inputs_not_modified_by_the_compiled_path():
 
 @pytest.mark.parametrize("system", ["phi-omega-kappa", "quaternion", "cayley"])
 def test_single_image_lane_equals_general_compiled_path(system):
-    """resect()'s shortcut for one image (``_resect_one_fast``) against the general compiled path
+    """resect()'s single-image result (``compiled.solve_one``) against the general compiled path
     (resect_batch with one image) and the reference path: field by field."""
     sc = make_scene("oblique", 25, 0.5, utm=True, rng=_rng("lane", system))
     lane = resect(sc.xy_photo, sc.X_world, sc.interior, system=system)
@@ -377,11 +379,11 @@ def test_compiled_planar_start_equals_reference_planar_start(geometry):
     Xl = sc.X_world - origin
     xy_red = sc.xy_photo - [sc.interior.x0, sc.interior.y0]
     n = len(Xl)
-    R, Xs, ok = RS._planar_start(xy_red, Xl, np.array([sc.interior.f]), np.zeros(n, dtype=int), np.array([0]),
+    R, Xs, ok = RS.starts._planar_start(xy_red, Xl, np.array([sc.interior.f]), np.zeros(n, dtype=int), np.array([0]),
                                  np.array([n]), 1)
     p = np.zeros(6)
-    assert ok[0] and RS._nb_planar_start(sc.xy_photo, sc.interior.x0, sc.interior.y0, Xl, 0, n, sc.interior.f,
-                                         RS._ROT_CODES["axis-angle"], p)
+    assert ok[0] and KS.planar_start(sc.xy_photo, sc.interior.x0, sc.interior.y0, Xl, 0, n, sc.interior.f,
+                                         KR.SYSTEM_CODES["axis-angle"], p)
     np.testing.assert_allclose(p[:3], Xs[0], rtol=0, atol=1e-9 * _scale(sc), err_msg=geometry)
     np.testing.assert_allclose(rotations.get("axis-angle").matrix(p[3:]), R[0], rtol=0, atol=1e-10, err_msg=geometry)
 
@@ -392,7 +394,7 @@ def test_small_dense_kernels_against_numpy():
     for k in range(200):
         B = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-4, 4)
         RT = np.zeros((3, 3))
-        det = RS._nb_polar(B, RT)
+        det = KL.polar(B, RT)
         assert det == pytest.approx(np.linalg.det(B), rel=1e-12)
         if det > 0:
             U, _, Vt = np.linalg.svd(B)
@@ -400,13 +402,13 @@ def test_small_dense_kernels_against_numpy():
         A = rng.normal(size=(6, 6)) * rng.uniform(0.01, 100, 6)
         S = A @ A.T
         ev_j, V = np.empty(6), np.empty((6, 6))
-        assert RS._nb_jacobi_eig(S, ev_j, V)
+        assert KL.jacobi_eig(S, ev_j, V)
         ev = np.linalg.eigvalsh(S)
         # eigenvalues to rounding relative to the largest (LAPACK's accuracy too); S V = V diag(ev)
         np.testing.assert_allclose(ev_j, ev, rtol=0, atol=1e-13 * ev[-1], err_msg=str(k))
         np.testing.assert_allclose(S @ V, V * ev_j, rtol=0, atol=1e-13 * ev[-1], err_msg=str(k))
         inv = np.empty((6, 6))
-        assert RS._nb_inverse(S, inv)
+        assert KL.inverse(S, inv)
         # Gauss-Jordan is backward stable: |inv S - I| ~ eps cond(S); 500 eps cond(S) bounds it
         np.testing.assert_allclose(inv @ S, np.eye(6), rtol=0, atol=1e-13 * np.linalg.cond(S) + 1e-13, err_msg=str(k))
 
@@ -422,8 +424,8 @@ def test_condition_is_exact_at_the_warning_level_and_a_tight_bound_below(log_con
     Ns = (V * ev) @ V.T
     Ns = 0.5 * (Ns + Ns.T)
     Qs = np.empty((6, 6))
-    inverted = RS._nb_inverse(Ns, Qs)
-    cond, ok = RS._nb_condition(Ns, Qs, inverted)
+    inverted = KL.inverse(Ns, Qs)
+    cond, ok = KL.condition(Ns, Qs, inverted)
     true = np.linalg.cond(Ns)
     assert ok, log_cond
     assert (cond >= 1e12) == (true >= 1e12), (log_cond, cond, true)  # the same warning decision
@@ -441,17 +443,75 @@ def test_duplicate_check_finds_exactly_the_repeated_rows(n):
     X = rng.uniform(-50, 50, (n, 3))
     if n >= 3:
         X[1] = [X[0, 0] + np.pi, X[0, 1] - 1.0, X[0, 2]]  # same key as row 0 up to rounding, another point
-    dup, _, _ = RS._nb_check_image(X, 0, n)
+    dup, _, _ = KE.check_image(X, 0, n)
     assert not dup, n
     for k in range(min(n, 20)):
         Y = X.copy()
         i, j = sorted(rng.choice(n, 2, replace=False))
         Y[j] = Y[i]
-        assert RS._nb_check_image(Y, 0, n)[0], (n, i, j)
+        assert KE.check_image(Y, 0, n)[0], (n, i, j)
     Z = X.copy()
     Z[0] = [0.0, 0.0, 0.0]
     Z[n - 1] = [-0.0, 0.0, -0.0]  # equal under ==, a -0.0 key
-    assert RS._nb_check_image(Z, 0, n)[0], n
+    assert KE.check_image(Z, 0, n)[0], n
     # only the image's own rows s..s+n count
     W = np.concatenate([X[:1], X, X[:1]])
-    assert not RS._nb_check_image(W, 1, n)[0], n
+    assert not KE.check_image(W, 1, n)[0], n
+
+
+# ---------------------------------------------------------------------------------------------
+# backend="numpy" runs no compiled code
+
+
+def _forbid_compiled_code(monkeypatch):
+    """Every compiled entry point that Python code can call (the kernels' and the Jacobian's
+    numba dispatchers) replaced by one that raises."""
+    import numba
+
+    import conventions.kernels.linalg
+    import conventions.kernels.resection
+    import conventions.kernels.rotations
+    import conventions.kernels.starts
+    import conventions.matrix_model
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("compiled code called on the NumPy path")
+
+    patched = 0
+    for mod in (conventions.kernels.linalg, conventions.kernels.resection, conventions.kernels.rotations,
+                conventions.kernels.starts, conventions.matrix_model):
+        for name, obj in list(vars(mod).items()):
+            if isinstance(obj, numba.core.registry.CPUDispatcher):
+                monkeypatch.setattr(mod, name, forbidden)
+                patched += 1
+    return patched
+
+
+def test_numpy_backend_calls_no_compiled_code(monkeypatch):
+    rng = _rng("pure-numpy")
+    scenes = [make_scene(g, n, 0.5, utm=True, rng=rng) for g, n in
+              (("oblique", 30), ("planar", 20), ("nadir", 5), ("nadir", 12))]
+    xy = np.concatenate([s.xy_photo for s in scenes])
+    X = np.concatenate([s.X_world for s in scenes])
+    cam = np.concatenate([np.full(len(s.X_world), k) for k, s in enumerate(scenes)])
+    interior = scenes[0].interior
+    sc = scenes[0]
+    far = Exterior(sc.truth.position + [20.0, -15.0, 30.0], sc.truth.rotation + 0.03)
+    cases = {"auto": {}, "vertical": {"start": "vertical"}, "p3p": {"start": "p3p"}, "user": {"start": far},
+             "weights": {"sigma_xy": 0.004}, "quaternion": {"system": "quaternion"}}
+    compiled = {k: resect(sc.xy_photo, sc.X_world, sc.interior, **kw) for k, kw in cases.items()}
+    compiled_batch = resect_batch(xy, X, cam, interior, parallel=False)
+    assert _forbid_compiled_code(monkeypatch) >= 10
+    with pytest.raises(AssertionError, match="compiled code called"):  # the guard is in place
+        resect(sc.xy_photo, sc.X_world, sc.interior)
+    for k, kw in cases.items():
+        _assert_same(compiled[k], resect(sc.xy_photo, sc.X_world, sc.interior, backend="numpy", **kw), k, _scale(sc))
+    ref = resect_batch(xy, X, cam, interior, backend="numpy")
+    assert [r.start for r in ref] == ["dlt", "planar", "p3p", "dlt"]
+    for k, (a, b) in enumerate(zip(compiled_batch, ref)):
+        _assert_same(a, b, f"batch image {k}", _scale(scenes[k]))
+    # self-calibration and the robust path run on the reference solver whatever the backend
+    resect(sc.xy_photo, sc.X_world, sc.interior, calibrate=("f",))
+    from conventions import resect_robust
+
+    resect_robust(sc.xy_photo, sc.X_world, sc.interior, threshold_mm=0.02)

@@ -1,0 +1,150 @@
+"""The public calls: :func:`resect`, :func:`resect_batch`, :func:`dlt_start`.
+
+Each checks its input once (``problem``), chooses its solver once from the checked options
+(``compiled`` where it takes them and ``backend="numba"``, else ``reference``) and returns that
+solver's result.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import Exterior, Interior
+from . import compiled as _compiled
+from . import problem as _problem
+from . import reference as _reference
+from . import starts as _starts
+from .results import BatchResectionResult, ResectionError, ResectionResult
+
+__all__ = ["resect", "resect_batch", "dlt_start"]
+
+_BACKENDS = ("numba", "numpy")
+
+
+def _build(backend, xy, X, cam_idx, C, interior, *, system, start, calibrate, sigma_xy, max_iterations, tol_mm,
+           parallel=False):
+    """(the problem, its solver's module): the solver chosen from the options, before any work."""
+    if backend not in _BACKENDS:
+        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+    opts = _problem.settings(system, calibrate, max_iterations, tol_mm)
+    solver = _compiled if backend == "numba" and _compiled.takes(opts) else _reference
+    facts = _compiled.image_facts(parallel) if solver is _compiled else None
+    prob = _problem.build(xy, X, cam_idx, C, interior, opts, start=start, sigma_xy=sigma_xy, facts=facts)
+    return prob, solver
+
+
+def resect(
+    xy_photo,
+    X_world,
+    interior: Interior,
+    *,
+    system: str = "phi-omega-kappa",
+    start="auto",
+    calibrate=None,
+    sigma_xy=None,
+    max_iterations: int = 50,
+    tol_mm: float = 1e-10,
+    require_convergence: bool = False,
+    backend: str = "numba",
+) -> ResectionResult:
+    """Space resection of one image (API contract).
+
+    Parameters
+    ----------
+    xy_photo : ``(N, 2)`` observed photo coordinates, mm, x right, y up (distortion-free).
+    X_world : ``(N, 3)`` the control points, object unit (metres); N >= 3, no duplicates, not collinear.
+    interior : :class:`Interior` (f, x0, y0 in mm).
+    system : rotation system of the result (default phi-omega-kappa).
+    start : ``"auto"`` (DLT with >= 6 non-coplanar points, planar start for (nearly) coplanar
+        points, P3P for 4-5 points, near-vertical for 3), ``"dlt"`` (raises on coplanar points),
+        ``"planar"``, ``"vertical"``, ``"p3p"``, or an :class:`Exterior`.
+    calibrate : None, True, or names among ``("f", "x0", "y0")`` to self-calibrate; check
+        ``result.warnings`` / ``result.correlation``: flat terrain and near-nadir views do not
+        separate f from Zs nor x0, y0 from the rotation.
+    sigma_xy : a-priori standard deviation of the photo coordinates, mm (scalar, (N,) or (N, 2)).
+    max_iterations, tol_mm : iteration limit; convergence when the Gauss-Newton step changes the
+        image coordinates by at most ``tol_mm`` (RMS).
+    require_convergence : raise :class:`ResectionError` instead of returning a non-converged result.
+    backend : ``"numba"`` (default: the compiled solver, ``conventions.resection.compiled``;
+        self-calibration and systems outside the kernel run on the reference solver) or
+        ``"numpy"`` (the NumPy reference solver, the same algorithm vectorised across images, no
+        compiled code). Both give the same result to rounding (tests/test_resection_fast.py).
+
+    Returns
+    -------
+    :class:`ResectionResult` (``.exterior``, ``.sigma0``, ``.covariance`` (6 x 6), ``.std``,
+    ``.residuals``, ``.iterations``, ``.converged``, ``.reason``).
+    """
+    xy, X = _problem.check_points(xy_photo, X_world)
+    _problem.check_interior(interior)
+    prob, solver = _build(backend, xy, X, None, 1, interior, system=system, start=start, calibrate=calibrate,
+                          sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm)
+    res = _compiled.solve_one(prob) if solver is _compiled else solver.solve(prob)[0]
+    if require_convergence and not res.converged:
+        raise ResectionError(f"resection did not converge: {res.reason}")
+    return res
+
+
+def resect_batch(
+    xy_photo,
+    X_world,
+    cam_idx,
+    interior,
+    *,
+    system: str = "phi-omega-kappa",
+    start="auto",
+    calibrate=None,
+    sigma_xy=None,
+    max_iterations: int = 50,
+    tol_mm: float = 1e-10,
+    backend: str = "numba",
+    parallel: bool = True,
+) -> BatchResectionResult:
+    """Resect many images at once (vectorised across images).
+
+    Parameters
+    ----------
+    xy_photo : ``(K, 2)`` observed photo coordinates, mm (distortion-free), of all images.
+    X_world : ``(K, 3)`` the control point of each observation.
+    cam_idx : ``(K,)`` int, image index of each observation, ``0 .. C-1`` (every image >= 3 points).
+    interior : one :class:`Interior` for all images or a sequence of C.
+    system : rotation system of the results.
+    start : ``"auto"``, ``"dlt"``, ``"planar"``, ``"vertical"``, ``"p3p"``, an :class:`Exterior`
+        (all images) or a sequence of C exteriors.
+    calibrate : None, True (all of f, x0, y0) or names among ``("f", "x0", "y0")``: estimate them
+        per image (self-calibration).
+    sigma_xy : a-priori standard deviation of the photo coordinates, mm: scalar, (K,) or (K, 2).
+    max_iterations, tol_mm : iteration limit and the convergence threshold (RMS image-space effect
+        of the Gauss-Newton step, mm).
+    backend : ``"numba"`` (default; every image's iterations in one compiled call) or ``"numpy"``
+        (the reference solver); the same results to rounding.
+    parallel : with the numba backend (default True), run shares of the images on one thread per
+        usable core from ``PARALLEL_MIN_OBSERVATIONS`` observations (the compiled kernel
+        releases the GIL); the results are the same either way. False keeps the call on the
+        calling thread (for callers that already keep every core busy).
+
+    Returns a :class:`BatchResectionResult`: arrays over the images (``positions``,
+    ``rotations``, ``covariance``, ``sigma0``, ``converged``...) and, on indexing or iteration, one
+    :class:`ResectionResult` per image in image order.
+    """
+    xy, X, cam_idx, C = _problem.check_batch_points(xy_photo, X_world, cam_idx)
+    prob, solver = _build(backend, xy, X, cam_idx, C, interior, system=system, start=start, calibrate=calibrate,
+                          sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm, parallel=bool(parallel))
+    return _compiled.solve(prob, bool(parallel)) if solver is _compiled else solver.solve(prob)
+
+
+def dlt_start(xy_photo, X_world, interior: Interior, *, system: str = "phi-omega-kappa") -> Exterior:
+    """Exterior orientation from the DLT alone (>= 6 non-coplanar points), no iteration.
+
+    ``M`` is solved linearly (normalised, Hartley & Zisserman sec. 4.4) and decomposed into
+    ``K R^T [I | -Xs]`` with the known ``f``; see ``conventions.resection.starts``.
+    """
+    xy, X = _problem.check_points(xy_photo, X_world)
+    _problem.check_interior(interior)
+    plan = _problem.check_shape(X)
+    _starts.require_dlt(X.shape[0], plan)
+    origin = X.mean(axis=0)
+    R, Xs, ok = _starts.dlt(xy - np.array([interior.x0, interior.y0]), X - origin, interior.f)
+    if not ok:
+        raise ResectionError("the DLT gave a degenerate or mirrored camera (det <= 0): check the data")
+    return Exterior.from_matrix(Xs + origin, R, system)

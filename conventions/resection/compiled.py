@@ -1,0 +1,232 @@
+"""The driver of the compiled resection (``conventions.kernels.resection``, ``backend="numba"``).
+
+:func:`takes` decides, from the checked options alone and before anything runs, whether the kernel
+solves a problem: no self-calibration, and estimation and output rotation systems it evaluates
+(any other problem goes to ``reference``). The kernel then runs every image's start (the DLT and
+planar starts compiled; the vertical, P3P and user starts from ``starts``), in-front check,
+iterations, covariance and output rotation in one call; :func:`_decode` reads its output, in one
+place, and :func:`_raise_failures` raises what the data decided (the reference solver's errors,
+word for word).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import rotations as _rot
+from ..camera import Exterior
+from ..kernels import resection as _kernel
+from ..kernels import rotations as _krot
+from . import starts as _starts
+from .results import BatchResectionResult, Reasons, ResectionError, ResectionResult, image_result, image_warnings
+from .results import reason_text
+
+__all__ = ["PARALLEL_MIN_OBSERVATIONS", "takes", "image_facts", "solve", "solve_one"]
+
+#: With ``parallel=True`` (the default), the observations from which :func:`resect_batch` splits the
+#: images into one contiguous share per usable CPU core and runs the shares on Python threads (the
+#: compiled kernel releases the GIL: ``nogil=True``); below it, or with ``parallel=False``, the
+#: images run on the calling thread. Pass ``parallel=False`` when the caller already keeps every
+#: core busy (its own thread or process pool): the shares would only contend there
+#: (reports/resection_bench.md measures both).
+PARALLEL_MIN_OBSERVATIONS = 4000
+
+_KERNEL_STARTS = {"dlt": _kernel.METHOD_DLT, "planar": _kernel.METHOD_PLANAR}
+
+
+def takes(opts) -> bool:
+    """Whether the kernel solves problems with the options ``opts`` (a ``problem.Settings``)."""
+    return (not opts.calib_idx and _krot.system_code(opts.lsq_system) is not None
+            and _krot.output_code(opts.system) is not None)
+
+
+# --------------------------------------------------------------------------------------------
+# threads
+
+
+_POOL: list = []
+_POOL_LOCK = threading.Lock()
+
+
+def _usable_cores() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def _thread_pool():
+    """The worker threads of ``parallel=True`` (one per usable core; the calling thread takes a share
+    too, so one of them idles), created once and kept: a fresh pool per call starts threads whose
+    malloc arenas are cold, and the kernel's small allocations then page-fault."""
+    with _POOL_LOCK:
+        if not _POOL:
+            from concurrent.futures import ThreadPoolExecutor
+
+            cores = _usable_cores()
+            _POOL.append((ThreadPoolExecutor(cores, thread_name_prefix="conventions-resect"), cores))
+        return _POOL[0]
+
+
+def _threaded(parallel: bool, starts, counts) -> bool:
+    C = starts.shape[0]
+    K = int(starts[-1] + counts[-1])
+    return parallel and C > 1 and K >= PARALLEL_MIN_OBSERVATIONS and _usable_cores() > 1
+
+
+def _in_shares(run, starts, counts) -> list:
+    """``run(a, b, lo, hi)`` for contiguous shares of the images (a..b, rows lo..hi), one per core;
+    the calling thread solves the first share itself (it is running already: only the other
+    shares wait for a pool thread to wake). The parts in image order."""
+    C = starts.shape[0]
+    pool, cores = _thread_pool()
+    T = max(1, min(cores, C))
+    cuts = np.linspace(0, C, T + 1).astype(np.int64)
+    bounds = [(int(cuts[t]), int(cuts[t + 1])) for t in range(T) if cuts[t + 1] > cuts[t]]
+    rows = [(int(starts[a]), int(starts[b - 1] + counts[b - 1])) for a, b in bounds]
+    futures = [pool.submit(run, a, b, lo, hi) for (a, b), (lo, hi) in zip(bounds[1:], rows[1:])]
+    return [run(*bounds[0], *rows[0])] + [fut.result() for fut in futures]
+
+
+def image_facts(parallel: bool):
+    """The ``facts`` of ``problem.build``: the kernel's duplicate / shape facts of every image."""
+
+    def facts(X_local, starts, counts):
+        if not _threaded(parallel, starts, counts):
+            return _kernel.image_facts(X_local, starts, counts)
+        # copies, not views: the compiled code's reference counting of an array it reads writes to
+        # that array's (atomic) counter, and threads sharing one counter stall on its cache line
+        parts = _in_shares(lambda a, b, lo, hi: _kernel.image_facts(X_local[lo:hi].copy(), starts[a:b] - lo,
+                                                                    counts[a:b].copy()), starts, counts)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+
+    return facts
+
+
+def _run_kernel(problem, method, params0, parallel: bool):
+    """(F, I, v) of the kernel over every image, in shares on threads where that pays."""
+    opts = problem.settings
+    consts = (_krot.system_code(opts.lsq_system), _krot.output_code(opts.system))
+    limits = (opts.max_iterations, opts.tol_mm)
+    xy, X, w, starts, counts = problem.xy, problem.X_local, problem.w, problem.starts, problem.counts
+    f, x0, y0 = problem.f, problem.x0, problem.y0
+    if not _threaded(parallel, starts, counts):
+        return _kernel.solve_images(xy, X, w, starts, counts, f, x0, y0, *consts, method, params0, *limits)
+
+    def share(a, b, lo, hi):
+        return _kernel.solve_images(xy[lo:hi].copy(), X[lo:hi].copy(), w[lo:hi].copy(), starts[a:b] - lo,
+                                    counts[a:b].copy(), f[a:b].copy(), x0[a:b].copy(), y0[a:b].copy(), *consts,
+                                    method[a:b].copy(), params0[a:b].copy(), *limits)
+
+    parts = _in_shares(share, starts, counts)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+
+
+# --------------------------------------------------------------------------------------------
+# the kernel's output
+
+
+class _Output(NamedTuple):
+    """The kernel's per-image output (layout ``kernels.resection.F_*`` / ``I_*``), by name."""
+
+    params: np.ndarray  # (C, 6) Xs (shifted frame), rotation of the estimation system
+    covariance: np.ndarray  # (C, 6, 6)
+    std: np.ndarray  # (C, 6)
+    sigma0: np.ndarray  # (C,)
+    cond: np.ndarray  # (C,)
+    info: np.ndarray  # (C, 3) the last step: RMS step mm, relative predicted decrease, mu
+    rotations: np.ndarray  # (C, 3 | 4) in the output system
+    iterations: np.ndarray
+    converged: np.ndarray
+    reason: np.ndarray
+    status: np.ndarray
+    behind: np.ndarray
+
+
+def _decode(F, I, n_rot: int) -> _Output:
+    k = _kernel
+    return _Output(
+        params=F[:, k.F_PARAMS:k.F_PARAMS + 6], covariance=F[:, k.F_COV:k.F_COV + 36].reshape(-1, 6, 6),
+        std=F[:, k.F_STD:k.F_STD + 6], sigma0=F[:, k.F_SIGMA0], cond=F[:, k.F_COND], info=F[:, k.F_INFO:k.F_INFO + 3],
+        rotations=F[:, k.F_ROT:k.F_ROT + n_rot], iterations=I[:, k.I_ITERATIONS],
+        converged=I[:, k.I_CONVERGED].astype(bool), reason=I[:, k.I_REASON], status=I[:, k.I_STATUS],
+        behind=I[:, k.I_BEHIND],
+    )
+
+
+def _raise_failures(problem, out: _Output, numpy_failed) -> None:
+    """The errors of the reference solver, in its order: a failed start (the first image), points
+    behind the camera at the start, an exactly singular image, an output rotation that does not exist."""
+    status = out.status
+    failed = np.flatnonzero((status == _kernel.STATUS_START_FAILED) | numpy_failed)
+    if failed.size:
+        c = int(failed[0])
+        raise _starts.start_failed(c, problem.methods[c])
+    behind = np.flatnonzero(status == _kernel.STATUS_BEHIND)
+    if behind.size:
+        c = int(behind[0])
+        raise _starts.behind_camera(c, int(out.behind[c]), int(problem.counts[c]), problem.methods[c])
+    singular = np.flatnonzero(status == _kernel.STATUS_SINGULAR)
+    if singular.size:
+        raise ResectionError(f"camera {int(singular[0])}: the normal equations are exactly singular: the control "
+                             "points do not determine the pose (backend='numpy' gives a least-norm solution)")
+    for c in np.flatnonzero(status == _kernel.STATUS_CONVERT):  # the registry raises its own error
+        opts = problem.settings
+        problem.settings.system.from_matrix(_rot.get(opts.lsq_system).matrix(out.params[c, 3:6]))
+        raise ResectionError(f"camera {int(c)}: the pose has no {opts.system.name} parameters")  # pragma: no cover
+
+
+def _solve(problem, parallel: bool) -> tuple[_Output, np.ndarray]:
+    """Starts, kernel, decoding and the data's errors of every image: (output, residuals (K, 2))."""
+    opts = problem.settings
+    C = problem.n_images
+    method = np.array([_KERNEL_STARTS.get(m, _kernel.METHOD_GIVEN) for m in problem.methods], dtype=np.int64)
+    params0 = np.zeros((C, 6))
+    numpy_failed = np.zeros(C, dtype=bool)
+    given = method == _kernel.METHOD_GIVEN
+    if given.any():  # the starts the kernel does not make
+        R0, Xs0, ok = _starts.make(problem, given)
+        numpy_failed = given & ~ok
+        use = given & ok
+        params0[use] = _starts.parameters(opts.lsq_system, R0[use], Xs0[use])
+        method[numpy_failed] = _kernel.METHOD_SKIP
+    F, I, v = _run_kernel(problem, method, params0, parallel)
+    out = _decode(F, I, 4 if _krot.output_code(opts.system) == _krot.OUT_QUATERNION else 3)
+    _raise_failures(problem, out, numpy_failed)
+    return out, v
+
+
+def solve(problem, parallel: bool = False) -> BatchResectionResult:
+    """Every image of ``problem`` (``takes(problem.settings)``) on the kernel."""
+    opts = problem.settings
+    out, v = _solve(problem, parallel)
+    if problem.order is None:
+        residuals = v
+    else:
+        residuals = np.empty_like(v)
+        residuals[problem.order] = v
+    return BatchResectionResult(
+        system=opts.system.name, positions=out.params[:, :3] + problem.origin, rotations=out.rotations,
+        sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, iterations=out.iterations,
+        converged=out.converged, reasons=Reasons(out.reason.copy(), out.info.copy(), opts.tol_mm, opts.max_iterations),
+        redundancy=2 * problem.counts - 6, residuals=residuals,
+        parameter_names=("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params, covariance_system=opts.lsq_system,
+        _interiors=problem.interiors, _calib=(), _params=out.params, _obs=(problem.order, problem.starts, problem.counts),
+        _methods=problem.methods, _warn=(out.cond, None),
+    )
+
+
+def solve_one(problem) -> ResectionResult:
+    """The one image of ``problem`` on the kernel, its result built directly (no batch result)."""
+    opts = problem.settings
+    out, v = _solve(problem, False)
+    names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
+    red = 2 * int(problem.counts[0]) - 6
+    return image_result(
+        Exterior(out.params[0, :3] + problem.origin, out.rotations[0], opts.system.name), problem.interiors[0],
+        sigma0=out.sigma0[0], covariance_full=out.covariance[0], std=out.std[0], names=names,
+        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations[0], converged=out.converged[0],
+        reason=reason_text(int(out.reason[0]), out.info[0].tolist(), opts.tol_mm, opts.max_iterations),
+        redundancy=red, start=problem.methods[0], warnings=image_warnings(red, out.cond[0], names, None),
+    )

@@ -1,0 +1,294 @@
+"""One validation pass: the caller's arguments -> a :class:`Problem` (or the error that names the bad value).
+
+Every check of a resection's input happens here, once, in one order, whichever solver runs:
+shapes and finiteness, the interior(s), the options (iterations, tolerance, rotation system,
+self-calibration), the observations per image, the weights, duplicated and collinear control
+points, and the start (its name, its requirements, the method each image gets). A built problem
+is valid: the solvers raise only what the data decide while solving (a failed start, points
+behind the camera at the start).
+
+The duplicate / collinearity / coplanarity facts of each image come from NumPy here, or from the
+compiled solver's own pass over the points (``facts=``): where that pass flags an image, the
+NumPy check runs and words the error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .. import rotations as _rot
+from .._arrays import as_float_array
+from ..camera import Exterior, Interior
+from . import starts as _starts
+from .results import INTERIOR_NAMES
+
+__all__ = ["COPLANAR_RATIO", "COLLINEAR_RATIO", "FLAT_RATIO", "Settings", "Problem", "settings", "build",
+           "check_points", "check_interior", "check_batch_points", "check_distortion", "check_shape"]
+
+#: the coplanarity ratios of the start rule (defined with it, in ``starts``)
+COPLANAR_RATIO = _starts.COPLANAR_RATIO
+FLAT_RATIO = _starts.FLAT_RATIO
+#: Middle-to-largest singular value ratio below which the control points count as collinear (the
+#: pose is then not determined: rotation about the line is free).
+COLLINEAR_RATIO = 1e-6
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The checked options: output ``system``, the estimation system ``lsq_system`` (the
+    quaternion is estimated in axis-angle), the self-calibrated interior columns ``calib_idx``."""
+
+    system: _rot.RotationSystem
+    lsq_system: str
+    calib_idx: tuple[int, ...]
+    max_iterations: int
+    tol_mm: float
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A valid resection of C images, observations sorted by image (K in all).
+
+    xy ``(K, 2)`` mm, X ``(K, 3)`` in the caller's frame and X_local ``(K, 3)`` = X - origin (the
+    exact change of origin that keeps UTM-sized coordinates well conditioned), w ``(K, 2)`` the
+    weights ``1 / sigma^2``; order ``(K,)`` the caller's row of each sorted observation (None: the
+    input was sorted); cam ``(K,)`` the image of each; starts, counts ``(C,)`` each image's rows;
+    f, x0, y0 ``(C,)`` mm; methods the start of each image (``"dlt"``, ``"planar"``,
+    ``"vertical"``, ``"p3p"``, ``"user"``) and exteriors the user's starts (else None); lin, plan
+    ``(C,)`` the shape ratios s2/s1 and s3/s1 of each image's centred points.
+    """
+
+    xy: np.ndarray
+    X: np.ndarray
+    X_local: np.ndarray
+    origin: np.ndarray
+    w: np.ndarray
+    order: np.ndarray | None
+    cam: np.ndarray
+    starts: np.ndarray
+    counts: np.ndarray
+    interiors: tuple[Interior, ...]
+    f: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    settings: Settings
+    methods: tuple[str, ...]
+    exteriors: tuple[Exterior, ...] | None
+    lin: np.ndarray
+    plan: np.ndarray
+
+    @property
+    def n_images(self) -> int:
+        return self.starts.shape[0]
+
+    def xy_reduced(self) -> np.ndarray:
+        """``(K, 2)`` photo coordinates relative to each image's principal point, mm."""
+        return self.xy - np.stack([self.x0[self.cam], self.y0[self.cam]], axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# the checks
+
+
+def check_points(xy_photo, X_world) -> tuple[np.ndarray, np.ndarray]:
+    """One image's ``(N, 2)`` photo coordinates and ``(N, 3)`` control points, N >= 3."""
+    xy = as_float_array(xy_photo, "xy_photo (mm)", (2,))
+    X = as_float_array(X_world, "X_world", (3,))
+    if xy.ndim != 2 or X.ndim != 2:
+        raise ValueError(f"xy_photo must be (N, 2) and X_world (N, 3), got shapes {xy.shape} and {X.shape}")
+    if xy.shape[0] != X.shape[0]:
+        raise ValueError(f"xy_photo has {xy.shape[0]} points but X_world has {X.shape[0]}; they must pair up")
+    if xy.shape[0] < 3:
+        raise ValueError(f"space resection needs at least 3 control points, got {xy.shape[0]}")
+    return xy, X
+
+
+def check_interior(interior) -> None:
+    if not isinstance(interior, Interior):
+        raise TypeError(f"interior must be a conventions.Interior, got {type(interior).__name__}")
+
+
+def check_batch_points(xy_photo, X_world, cam_idx) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A block's ``(K, 2)``, ``(K, 3)`` and ``(K,)`` image indices; returns them and the image count."""
+    xy = as_float_array(xy_photo, "xy_photo (mm)", (2,))
+    X = as_float_array(X_world, "X_world", (3,))
+    if xy.ndim != 2 or X.ndim != 2 or xy.shape[0] != X.shape[0]:
+        raise ValueError(f"xy_photo (K, 2) and X_world (K, 3) must pair up, got {xy.shape} and {X.shape}")
+    cam_idx = np.asarray(cam_idx)
+    if cam_idx.shape != (xy.shape[0],) or not np.issubdtype(cam_idx.dtype, np.integer):
+        raise TypeError(f"cam_idx must be a (K,) integer array, got dtype {cam_idx.dtype} shape {cam_idx.shape}")
+    if cam_idx.size == 0 or cam_idx.min() < 0:
+        raise ValueError("cam_idx must be non-empty and >= 0")
+    return xy, X, cam_idx, int(cam_idx.max()) + 1
+
+
+def _interior_list(interior, C: int) -> list[Interior]:
+    if isinstance(interior, Interior):
+        out = [interior] * C
+    elif isinstance(interior, (list, tuple)) and all(isinstance(i, Interior) for i in interior):
+        if len(interior) != C:
+            raise ValueError(f"{len(interior)} interiors given for {C} cameras")
+        out = list(interior)
+    else:
+        raise TypeError(f"interior must be a conventions.Interior (or one per camera), got {type(interior).__name__}")
+    check_distortion(out)
+    return out
+
+
+def check_distortion(interiors: Sequence[Interior]) -> None:
+    for i in interiors:
+        if i.distortion is not None:
+            raise ValueError(
+                "resection works on distortion-free photo coordinates; correct the observations "
+                "for lens distortion first (interior.distortion is set)"
+            )
+
+
+def _parse_calibrate(calibrate) -> tuple[int, ...]:
+    if calibrate in (None, False, (), ""):
+        return ()
+    if calibrate is True:
+        calibrate = INTERIOR_NAMES
+    if isinstance(calibrate, str):
+        calibrate = (calibrate,)
+    out = []
+    for name in calibrate:
+        if name not in INTERIOR_NAMES:
+            raise ValueError(f"calibrate entries must be among {INTERIOR_NAMES}, got {name!r}")
+        out.append(INTERIOR_NAMES.index(name))
+    return tuple(sorted(set(out)))
+
+
+def settings(system, calibrate, max_iterations, tol_mm) -> Settings:
+    """The options, checked (this order: iterations, tolerance, system, self-calibration)."""
+    if not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+        raise ValueError(f"max_iterations must be a positive int, got {max_iterations!r}")
+    if not (tol_mm > 0):
+        raise ValueError(f"tol_mm must be > 0, got {tol_mm!r}")
+    sys_ = _rot.get(system)
+    lsq_system = sys_.name if sys_.n_params == 3 else "axis-angle"
+    return Settings(sys_, lsq_system, _parse_calibrate(calibrate), int(max_iterations), float(tol_mm))
+
+
+def _weights(sigma_xy, K: int) -> np.ndarray:
+    """Weights ``1 / sigma^2`` (K, 2) from a scalar, (K,) or (K, 2) a-priori sigma (mm)."""
+    if sigma_xy is None:
+        return np.ones((K, 2))
+    try:
+        s = np.asarray(sigma_xy, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"sigma_xy must be numbers (mm), got {type(sigma_xy).__name__}") from exc
+    if s.ndim == 1 and s.shape == (K,):
+        s = s[:, None]
+    if not (s.ndim == 0 or s.shape in ((K, 1), (K, 2))):
+        raise ValueError(f"sigma_xy must be a scalar, ({K},) or ({K}, 2), got shape {s.shape}")
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError(f"sigma_xy must be finite and > 0 mm, got min {np.min(s)!r}")
+    return np.broadcast_to(1.0 / s**2, (K, 2)).copy()
+
+
+def _check_duplicates(X_s, cam, order, C) -> None:
+    """Duplicated control points within an image (rows named in the caller's numbering)."""
+    # sort on one float key (a fixed projection of the point, offset by image): equal rows of one
+    # image get equal keys and land next to each other; equality is then checked exactly
+    h = X_s @ np.array([1.0, np.pi, np.e]) + cam * (4.0 * (np.abs(X_s).max() + 1.0) * (1 + np.pi + np.e))
+    key = np.argsort(h, kind="stable")
+    Xk, ck = X_s[key], cam[key]
+    same = np.all(Xk[1:] == Xk[:-1], axis=1) & (ck[1:] == ck[:-1])
+    if same.any():
+        i = int(np.flatnonzero(same)[0])
+        dup, c = Xk[i], int(ck[i])
+        rows = np.flatnonzero((cam == c) & np.all(X_s == dup, axis=1))
+        rows = np.sort(rows if order is None else order[rows])
+        where = f" of image {c}" if C > 1 else ""
+        raise ValueError(
+            f"duplicated control point{where}: X_world rows {rows.tolist()} are the same point {dup.tolist()}; "
+            "a point used twice fakes redundancy, give each control point once"
+        )
+
+
+def _shape_ratios(X_s, cam, starts, counts) -> tuple[np.ndarray, np.ndarray]:
+    """Per image (s2/s1, s3/s1) of the centred control points; raises when collinear."""
+    d = X_s - (_starts.segment_sum(X_s, starts, counts) / counts[:, None])[cam]
+    cov = _starts.segment_sum(np.einsum("ki,kj->kij", d, d), starts, counts)
+    ev = np.sqrt(np.maximum(np.linalg.eigvalsh(cov), 0.0))  # ascending singular values
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lin = np.where(ev[:, 2] > 0, ev[:, 1] / ev[:, 2], 0.0)
+        plan = np.where(ev[:, 2] > 0, ev[:, 0] / ev[:, 2], 0.0)
+    bad = np.flatnonzero(lin < COLLINEAR_RATIO)
+    if bad.size:
+        c = int(bad[0])
+        where = f"image {c}: " if starts.shape[0] > 1 else ""
+        raise ValueError(
+            f"{where}control points are collinear (spread ratio s2/s1 = {lin[c]:.3g} < {COLLINEAR_RATIO:g}): "
+            "the rotation about their line is not determined; add points off the line"
+        )
+    return lin, plan
+
+
+def _geometry(X_s, X_local, cam, order, starts, counts, facts) -> tuple[np.ndarray, np.ndarray]:
+    """(lin, plan) per image after the duplicate and collinearity checks."""
+    if facts is not None:
+        dup, lin, plan = facts(X_local, starts, counts)
+        if not dup.any() and np.all(lin >= COLLINEAR_RATIO):
+            return lin, plan
+    _check_duplicates(X_s, cam, order, starts.shape[0])
+    return _shape_ratios(X_s, cam, starts, counts)
+
+
+def _sort_by_image(cam_idx, C: int, K: int):
+    """(order or None, sorted cam, starts, counts), raising where an image has < 3 points."""
+    if C == 1:
+        order, cam, counts = None, np.zeros(K, dtype=np.intp), np.array([K], dtype=np.int64)
+    else:
+        order = None if bool(np.all(cam_idx[1:] >= cam_idx[:-1])) else np.argsort(cam_idx, kind="stable")
+        cam = cam_idx if order is None else cam_idx[order]
+        counts = np.bincount(cam, minlength=C).astype(np.int64)
+    few = np.flatnonzero(counts < 3)
+    if few.size:
+        raise ValueError(
+            f"space resection needs at least 3 control points per image; image(s) {few[:5].tolist()} have "
+            f"{counts[few[:5]].tolist()}"
+        )
+    starts = np.zeros(C, dtype=np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    return order, cam, starts, counts
+
+
+def build(xy, X, cam_idx, C: int, interior, opts: Settings, *, start, sigma_xy,
+          facts: Callable | None = None) -> Problem:
+    """The checked problem of checked point arrays (``check_points`` / ``check_batch_points``).
+
+    ``cam_idx`` None: one image. ``facts(X_local, starts, counts) -> (dup, lin, plan)``: the
+    compiled solver's shape facts of each image (None: NumPy's).
+    """
+    interiors = _interior_list(interior, C)
+    order, cam, starts, counts = _sort_by_image(cam_idx, C, xy.shape[0])
+    w = _weights(sigma_xy, xy.shape[0])
+    if order is None:
+        xy_s, X_s = np.ascontiguousarray(xy), np.ascontiguousarray(X)
+    else:
+        xy_s, X_s, w = xy[order], X[order], w[order]
+    origin = X_s.mean(axis=0)
+    X_local = X_s - origin
+    lin, plan = _geometry(X_s, X_local, cam, order, starts, counts, facts)
+    methods, exteriors = _starts.choose(start, counts, plan)
+    if isinstance(interior, Interior):
+        f, x0, y0 = np.full(C, interior.f), np.full(C, interior.x0), np.full(C, interior.y0)
+    else:
+        f, x0, y0 = (np.array([getattr(i, a) for i in interiors]) for a in ("f", "x0", "y0"))
+    return Problem(xy=xy_s, X=X_s, X_local=X_local, origin=origin, w=w, order=order, cam=cam, starts=starts,
+                   counts=counts, interiors=tuple(interiors), f=f, x0=x0, y0=y0, settings=opts, methods=methods,
+                   exteriors=exteriors, lin=lin, plan=plan)
+
+
+def check_shape(X) -> float:
+    """One image's duplicate and collinearity checks outside a solve (``dlt_start``,
+    ``resect_robust``); returns its coplanarity ratio s3/s1."""
+    n = X.shape[0]
+    cam, starts, counts = np.zeros(n, dtype=np.intp), np.array([0]), np.array([n])
+    _check_duplicates(X, cam, None, 1)
+    return float(_shape_ratios(X, cam, starts, counts)[1][0])

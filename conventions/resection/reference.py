@@ -1,0 +1,301 @@
+"""The reference solver: Gauss-Newton / Levenberg-Marquardt in NumPy, vectorised across images.
+
+The observation equations are the collinearity equations of the seed paper in matrix form
+(``conventions.matrix_model``)::
+
+    (x - x0, y - y0) = (U / lambda, V / lambda),  (U, V, lambda) = M [X, Y, Z, 1],  M = K R^T [I | -Xs]
+
+linearised with ``matrix_model.jacobians_batch(..., backend="numpy")`` (eq 8: ``dxy_dM .
+dM_dparams``; the Jacobian is not derived again here) and solved with Levenberg-Marquardt damping
+(Marquardt 1963, damping ``mu diag(N)``). The normal matrices of all images are formed and solved
+as one ``(C, u, u)`` batch, with no Python loop over images inside the iterations. No compiled code
+runs here: this is ``backend="numpy"``, and the solver of what the compiled one does not take
+(self-calibration, rotation systems outside the kernel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import rotations as _rot
+from ..matrix_model import jacobians_batch, projection_matrix
+from . import starts as _starts
+from .results import (INTERIOR_NAMES, REASON_FLOOR, REASON_MAXIT, REASON_SMALL, REASON_STALLED,
+                      BatchResectionResult, Reasons, ResectionError)
+
+__all__ = ["solve"]
+
+#: Convergence: Gauss-Newton predicted cost decrease relative to the cost (see ``_lm_batch``).
+RTOL_COST = 1e-12
+#: A rejected step predicting less than this of the cost is at the cost's rounding: converged.
+RTOL_FLOOR = 1e-9
+
+
+@dataclass(frozen=True)
+class _Model:
+    """What the iterations evaluate: the estimation system, the interior of each image and the
+    self-calibrated columns (``calib_idx``, appended to the 6 exterior parameters)."""
+
+    system: str
+    f: np.ndarray
+    x0: np.ndarray
+    y0: np.ndarray
+    calib_idx: tuple[int, ...]
+
+    def interior(self, params):
+        """(f, x0, y0) per image with the self-calibrated columns of ``params`` substituted."""
+        vals = [self.f, self.x0, self.y0]
+        for j, which in enumerate(self.calib_idx):
+            vals[which] = np.ascontiguousarray(params[:, 6 + j])
+        return vals
+
+
+@dataclass
+class _Observations:
+    """The observations the iterations sum over, sorted by image; ``uniform``: every image has the
+    same number of consecutive rows (padded with weight-0 copies), so the sums are one batched
+    matrix product. ``n_real`` (C,) the real observations of each image."""
+
+    xy: np.ndarray
+    X: np.ndarray
+    w: np.ndarray
+    cam: np.ndarray
+    starts: np.ndarray
+    counts: np.ndarray
+    n_real: np.ndarray
+    uniform: bool
+
+
+@dataclass
+class _Solution:
+    params: np.ndarray  # (C, u) estimation parameters (positions in the shifted frame)
+    N: np.ndarray  # (C, u, u) normal matrices at the solution (undamped)
+    v: np.ndarray  # (K, 2) residuals, observed - computed
+    cost: np.ndarray  # (C,) sum of weighted squared residuals
+    iterations: np.ndarray
+    converged: np.ndarray
+    reasons: Reasons
+
+
+def solve(problem) -> BatchResectionResult:
+    """Every image of ``problem``: starts, in-front check, iterations, covariance."""
+    opts = problem.settings
+    R0, Xs0, ok = _starts.make(problem, np.ones(problem.n_images, dtype=bool))
+    for c in np.flatnonzero(~ok):
+        raise _starts.start_failed(int(c), problem.methods[c])
+    params0 = _starts.parameters(opts.lsq_system, R0, Xs0)
+    model = _Model(opts.lsq_system, problem.f, problem.x0, problem.y0, opts.calib_idx)
+    obs = _Observations(problem.xy, problem.X_local, problem.w, problem.cam, problem.starts, problem.counts,
+                        problem.counts, False)
+    _, _, behind = _residual_eval(params0, _Model(opts.lsq_system, problem.f, problem.x0, problem.y0, ()), obs)
+    for c in np.flatnonzero(behind > 0):
+        raise _starts.behind_camera(int(c), int(behind[c]), int(problem.counts[c]), problem.methods[c])
+    if opts.calib_idx:
+        init = np.stack([problem.f, problem.x0, problem.y0], axis=1)[:, list(opts.calib_idx)]
+        params0 = np.concatenate([params0, init], axis=1)
+    padded, real_idx = _padded(obs)
+    sol = _lm_batch(padded or obs, params0, model, opts.max_iterations, opts.tol_mm)
+    if padded is not None:
+        sol.v = sol.v[real_idx]
+    return _results(problem, sol)
+
+
+def _padded(obs: _Observations):
+    """Every image padded to the most observations with weight-0 copies of its first point, where
+    that costs at most half as many rows again: the normal equations become one batched matrix
+    product (BLAS), and the copies contribute nothing. (padded observations, the real rows) or
+    (None, None)."""
+    C, K = obs.counts.shape[0], obs.xy.shape[0]
+    nmax = int(obs.counts.max())
+    if C * nmax > 1.5 * K:
+        return None, None
+    slots = np.arange(nmax)[None, :]
+    real = slots < obs.counts[:, None]
+    src = (obs.starts[:, None] + np.where(real, slots, 0)).ravel()
+    padded = _Observations(obs.xy[src], obs.X[src], obs.w[src] * real.reshape(-1, 1), np.repeat(np.arange(C), nmax),
+                           np.arange(C) * nmax, np.full(C, nmax), obs.counts, True)
+    return padded, np.flatnonzero(real.ravel())
+
+
+def _normals(J, v, obs: _Observations):
+    """``N = sum J^T W J`` (C, u, u) and ``g = sum J^T W v`` (C, u) per image."""
+    C = obs.counts.shape[0]
+    if obs.uniform:
+        sw = np.sqrt(obs.w)
+        Jw = (J * sw[:, :, None]).reshape(C, -1, J.shape[-1])
+        JwT = np.ascontiguousarray(np.swapaxes(Jw, 1, 2))  # contiguous operands: batched BLAS
+        return JwT @ Jw, (JwT @ (v * sw).reshape(C, -1, 1))[..., 0]
+    Jw = J * obs.w[:, :, None]
+    return (_starts.segment_sum(np.einsum("kri,krj->kij", Jw, J), obs.starts, obs.counts),
+            _starts.segment_sum(np.einsum("kri,kr->ki", Jw, v), obs.starts, obs.counts))
+
+
+def _residual_eval(params, model: _Model, obs: _Observations):
+    """Residuals (K, 2) (NaN where lambda >= 0), weighted cost (C,), points behind (C,) at ``params``."""
+    f, x0, y0 = model.interior(params)
+    M = projection_matrix(f, params[:, :3], _rot.get(model.system).matrix(params[:, 3:6]))
+    cam = obs.cam
+    Xh = np.concatenate([obs.X, np.ones((obs.X.shape[0], 1))], axis=1)
+    UVL = np.einsum("kij,kj->ki", M[cam], Xh)
+    lam = UVL[:, 2]
+    ok = lam < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = obs.xy - (UVL[:, :2] / lam[:, None] + np.stack([x0[cam], y0[cam]], axis=1))
+    v[~ok] = np.nan
+    cost = _starts.segment_sum(np.where(ok, np.sum(obs.w * v**2, axis=1), 0.0), obs.starts, obs.counts)
+    return v, cost, _starts.segment_sum((~ok).astype(np.int64), obs.starts, obs.counts)
+
+
+def _jacobian_eval(params, model: _Model, obs: _Observations):
+    """Model photo coordinates (K, 2) and Jacobian (K, 2, u) from ``matrix_model.jacobians_batch``."""
+    f, x0, y0 = model.interior(params)
+    pt = np.arange(obs.X.shape[0])
+    args = (f, params[:, :3], params[:, 3:6], model.system, obs.X, obs.cam, pt)
+    if model.calib_idx:
+        xy, A, _, Ci = jacobians_batch(*args, x0=x0, y0=y0, with_interior=True, backend="numpy")
+        return xy, np.concatenate([A, Ci[:, :, list(model.calib_idx)]], axis=2)
+    xy, A, _ = jacobians_batch(*args, x0=x0, y0=y0, backend="numpy")
+    return xy, A
+
+
+def _steps(N, g, mu):
+    """The undamped Gauss-Newton step and the damped step ``(N + mu diag N) dx = g``, both from
+    the Jacobi-scaled normal equations (C, u)."""
+    C, u = g.shape
+    eye = np.eye(u)
+    dN = np.einsum("cii->ci", N)
+    sc = np.sqrt(np.where(dN > 0, dN, 1.0))
+    Ns = N / (sc[:, :, None] * sc[:, None, :])  # Jacobi scaling
+    gs = g / sc
+    with np.errstate(all="ignore"):
+        try:
+            dgn = np.linalg.solve(Ns + 1e-15 * eye, gs[..., None])[..., 0] / sc
+        except np.linalg.LinAlgError:  # an exactly singular image: least-norm steps
+            dgn = np.stack([np.linalg.lstsq(Ns[c], gs[c], rcond=None)[0] for c in range(C)]) / sc
+        dlm = np.linalg.solve(Ns + mu[:, None, None] * eye, gs[..., None])[..., 0] / sc
+    return dgn, dlm
+
+
+def _lm_batch(obs: _Observations, params0, model: _Model, max_iterations: int, tol_mm: float) -> _Solution:
+    """Solve all images together.
+
+    Each iteration: one ``jacobians_batch`` call for all images at their accepted parameters,
+    the per-image normal equations ``N dx = g`` (Jacobi-scaled), one batched solve for the
+    undamped Gauss-Newton step and one for the damped step, and one residual evaluation of the
+    trial parameters; per image, the trial is accepted when the cost decreases (mu / 10) and
+    rejected otherwise (mu * 10; Marquardt 1963).
+
+    Convergence (per image): the RMS image-space effect of the undamped Gauss-Newton step,
+    ``sqrt(|J dx|^2 / K)``, is at most ``tol_mm``, or the cost decrease it predicts is at most
+    1e-12 of the cost (then the parameters are within ``sqrt(1e-12 r)`` standard deviations of
+    the optimum, r the redundancy), or a rejected step predicted less than 1e-9 of the cost
+    (below the cost's own rounding). An image whose damping grows past 1e12 without a decrease of
+    the cost is reported as stalled, one at ``max_iterations`` as not converged.
+    """
+    C, u = params0.shape
+    params = params0.copy()
+    mu = np.full(C, 1e-4)
+    iters = np.zeros(C, dtype=int)
+    converged = np.zeros(C, dtype=bool)
+    done = np.zeros(C, dtype=bool)
+    codes = np.full(C, REASON_MAXIT)
+    info = np.zeros((C, 3))
+    nobs = np.maximum(2 * obs.n_real, 1)
+    _, cost, _ = _residual_eval(params, model, obs)
+    need_jac = True
+    N = np.zeros((C, u, u))
+    for _it in range(max_iterations):
+        if need_jac:  # (re-)linearise at the accepted parameters, all images in one call
+            xy, J = _jacobian_eval(params, model, obs)
+            N, g = _normals(J, obs.xy - xy, obs)
+        active = ~done
+        iters[active] += 1
+        dgn, dlm = _steps(N, g, mu)
+        pred = np.maximum(np.einsum("ci,ci->c", dgn, g), 0.0)  # GN-predicted cost decrease dx^T N dx
+        step_rms = np.sqrt(pred / nobs)
+        finite = np.all(np.isfinite(dgn), axis=1)
+        small = active & finite & ((step_rms <= tol_mm) | (pred <= RTOL_COST * cost))
+        delta = np.where(small[:, None], dgn, dlm)
+        delta = np.where((active & np.all(np.isfinite(delta), axis=1))[:, None], delta, 0.0)
+        trial = params + delta
+        _, cost_t, behind = _residual_eval(trial, model, obs)
+        cost_t = np.where((behind > 0) | ~np.isfinite(cost_t), np.inf, cost_t)
+        accept = active & ((cost_t < cost) | (small & (cost_t <= cost * (1 + 1e-12) + 1e-30)))
+        params = np.where(accept[:, None], trial, params)
+        cost = np.where(accept, cost_t, cost)
+        mu = np.where(accept, np.maximum(mu * 0.1, 1e-12), mu * 10.0)
+        # a rejected step whose predicted gain is below what the cost can resolve (its rounding is
+        # ~1e-13 relative: sums of squares of residuals computed from ~10 mm coordinates) is the optimum
+        floor = active & ~small & ~accept & finite & (pred <= RTOL_FLOOR * cost)
+        newly = small | floor
+        stalled = active & ~newly & (mu > 1e12)
+        stop = newly | stalled
+        codes[small], codes[floor], codes[stalled] = REASON_SMALL, REASON_FLOOR, REASON_STALLED
+        info[stop] = np.stack([step_rms, pred / np.maximum(cost, 1e-300), mu], axis=1)[stop]
+        converged |= newly
+        done |= stop
+        if done.all():
+            break
+        need_jac = bool(np.any(accept & ~done))
+    if not done.all():  # out of iterations: linearise at the final parameters for the covariance
+        xy, J = _jacobian_eval(params, model, obs)
+        N, _ = _normals(J, obs.xy - xy, obs)
+    # (converged images: N is from the linearisation before their last step, which moved the
+    # image by less than the tolerance, so the covariance is that of the final parameters)
+    v, cost, _ = _residual_eval(params, model, obs)
+    return _Solution(params, N, v, cost, iters, converged, Reasons(codes, info, tol_mm, max_iterations))
+
+
+def _covariance(N, cost, redundancy):
+    """``sigma0^2 N^-1`` through the Jacobi-scaled inverse, batched: (cond, sigma0, cov, std, corr)."""
+    dN = np.einsum("cii->ci", N)
+    sc = np.sqrt(np.where(dN > 0, dN, 1.0))
+    Ns = N / (sc[:, :, None] * sc[:, None, :])
+    ev = np.linalg.eigvalsh(Ns)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(ev[:, 0] > 0, ev[:, -1] / ev[:, 0], np.inf)
+        try:
+            Q = np.linalg.inv(Ns)
+        except np.linalg.LinAlgError:  # an exactly singular image: pseudo-inverse for all
+            Q = np.linalg.pinv(Ns, hermitian=True)
+        Q = Q / (sc[:, :, None] * sc[:, None, :])
+        s0 = np.where(redundancy > 0, np.sqrt(cost / np.maximum(redundancy, 1)), np.nan)
+        cov = s0[:, None, None] ** 2 * Q
+        std = np.sqrt(np.abs(np.einsum("cii->ci", cov)))
+        corr = cov / (std[:, :, None] * std[:, None, :])
+    return cond, s0, cov, std, corr
+
+
+def _results(problem, sol: _Solution) -> BatchResectionResult:
+    """The batched result from the solution: batched linear algebra, no per-image loop."""
+    opts = problem.settings
+    calib_idx = opts.calib_idx
+    C, u = sol.params.shape
+    names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params + tuple(INTERIOR_NAMES[i] for i in calib_idx)
+    red = 2 * problem.counts - u
+    R = _rot.get(opts.lsq_system).matrix(sol.params[:, 3:6])
+    try:
+        rot_out = opts.system.from_matrix(R)
+    except _rot.GimbalLockError:
+        rot_out = opts.system.from_matrix(R, gimbal_lock="kappa-zero")
+    if 0 in calib_idx:
+        fcol = sol.params[:, 6 + list(calib_idx).index(0)]
+        if np.any(fcol <= 0):
+            bad = int(np.flatnonzero(fcol <= 0)[0])
+            raise ResectionError(f"camera {bad}: self-calibration drove f to {fcol[bad]!r} mm")
+    cond, s0, cov, std, corr = _covariance(sol.N, sol.cost, red)
+    if problem.order is None:
+        residuals = sol.v
+    else:
+        residuals = np.empty_like(sol.v)
+        residuals[problem.order] = sol.v
+    return BatchResectionResult(
+        system=opts.system.name, positions=sol.params[:, :3] + problem.origin, rotations=rot_out, sigma0=s0,
+        covariance_full=cov, std=std, iterations=sol.iterations, converged=sol.converged, reasons=sol.reasons,
+        redundancy=red, residuals=residuals, parameter_names=names, covariance_system=opts.lsq_system,
+        _interiors=problem.interiors, _calib=tuple(calib_idx), _params=sol.params,
+        _obs=(problem.order, problem.starts, problem.counts), _methods=problem.methods,
+        _warn=(cond, corr if u > 6 else None),
+    )

@@ -1,0 +1,239 @@
+"""What a resection returns, and the wording of its stopping reasons and warnings (one place).
+
+Both solvers (``reference`` and ``compiled``) end in a :class:`BatchResectionResult` (per-image
+arrays); :func:`image_result` builds one image's :class:`ResectionResult` from them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..camera import Exterior, Interior
+
+__all__ = ["ResectionError", "ResectionResult", "BatchResectionResult", "CORRELATION_WARNING", "INTERIOR_NAMES"]
+
+#: |correlation| of a self-calibrated interior parameter with another parameter above which the
+#: result carries a warning that the geometry does not separate them (flat ground: f and Zs).
+CORRELATION_WARNING = 0.99
+#: the interior parameters that ``calibrate`` may name, in the order of the estimation vector
+INTERIOR_NAMES = ("f", "x0", "y0")
+#: condition number of the (Jacobi-scaled) normal matrix from which a result warns
+CONDITION_WARNING = 1e12
+
+#: why the iterations of an image stopped (the codes both solvers record)
+REASON_SMALL, REASON_FLOOR, REASON_STALLED, REASON_MAXIT = 0, 1, 2, 3
+
+
+class ResectionError(ValueError):
+    """Resection could not produce an answer (no valid start, no converged solution on request)."""
+
+
+@dataclass(frozen=True, eq=False)
+class ResectionResult:
+    """Outcome of one image's resection.
+
+    Attributes
+    ----------
+    exterior : the estimated exterior orientation, rotation in the requested system.
+    interior : the interior used; with self-calibration, the estimated one.
+    sigma0 : a-posteriori standard deviation of unit weight, ``sqrt(v^T P v / r)``: mm when
+        ``sigma_xy`` is not given (unit weights), otherwise dimensionless (1 = as assumed).
+        None when the redundancy r is 0 (3 points, nothing to estimate it from).
+    covariance : ``(6, 6)`` covariance of (Xs, Ys, Zs, rotation params of ``covariance_system``),
+        ``sigma0^2 N^-1`` (object unit^2, rad^2); None when sigma0 is None.
+    covariance_full : ``(u, u)``: as ``covariance`` plus the self-calibrated interior (mm).
+    std : ``(u,)`` standard deviations, ``sqrt(diag(covariance_full))``.
+    parameter_names : the ``u`` names, in the order of ``covariance_full``.
+    covariance_system : rotation system of the covariance: the requested one, except for the
+        4-parameter quaternion whose pose is estimated (and its covariance given) in axis-angle.
+    residuals : ``(N, 2)`` observed minus computed photo coordinates, mm (all points, inliers or not).
+    iterations, converged, reason : the iteration count, whether the convergence test was met,
+        and why the iteration stopped (a non-converged result says so and is never silent).
+    redundancy : ``2 n_used - u``.
+    inliers : ``(N,)`` bool, the observations used (all for a plain resection).
+    start : the starting-value method used (``"dlt"``, ``"planar"``, ``"vertical"``, ``"p3p"``,
+        ``"user"``).
+    warnings : notes on the geometry (high correlations, poor determination).
+    """
+
+    exterior: Exterior
+    interior: Interior
+    sigma0: float | None
+    covariance: np.ndarray | None
+    covariance_full: np.ndarray | None
+    std: np.ndarray | None
+    parameter_names: tuple[str, ...]
+    covariance_system: str
+    residuals: np.ndarray
+    iterations: int
+    converged: bool
+    reason: str
+    redundancy: int
+    inliers: np.ndarray
+    start: str
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def rms(self) -> float:
+        """RMS of the inlier residuals (both coordinates), mm."""
+        v = self.residuals[self.inliers]
+        return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
+
+    @property
+    def correlation(self) -> np.ndarray | None:
+        """``(u, u)`` correlation matrix of the estimated parameters."""
+        if self.covariance_full is None:
+            return None
+        d = np.sqrt(np.diag(self.covariance_full))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.covariance_full / np.outer(d, d)
+
+    def __repr__(self) -> str:
+        e = self.exterior
+        return (
+            f"ResectionResult(position={e.position.tolist()}, rotation={e.rotation.tolist()} "
+            f"({e.system}), sigma0={self.sigma0}, iterations={self.iterations}, "
+            f"converged={self.converged}, reason={self.reason!r})"
+        )
+
+
+def reason_text(code: int, info, tol_mm: float, max_iterations: int) -> str:
+    """The stopping reason of an image from its code and the last step's ``info`` =
+    (RMS Gauss-Newton step mm, predicted cost decrease relative to the cost, damping mu)."""
+    step_rms, pred_rel, mu = info
+    if code == REASON_SMALL:
+        return (f"converged: Gauss-Newton step {step_rms:.2e} mm (tol {tol_mm:g} mm), "
+                f"predicted cost decrease {pred_rel:.1e} relative")
+    if code == REASON_FLOOR:
+        return (f"converged: the Gauss-Newton step ({step_rms:.2e} mm) predicts a cost decrease of "
+                f"{pred_rel:.1e} relative, below the cost's rounding")
+    if code == REASON_STALLED:
+        return f"stalled: no cost decrease with damping mu = {mu:.1e} (step {step_rms:.2e} mm)"
+    return f"not converged: max_iterations = {max_iterations} reached"
+
+
+class Reasons(Sequence):
+    """The stopping reason of every image (a sequence of strings), worded on access: a block of
+    thousands of images keeps its codes, not thousands of strings."""
+
+    def __init__(self, codes, info, tol_mm: float, max_iterations: int):
+        self._codes, self._info, self._tol, self._max_it = codes, info, tol_mm, max_iterations
+
+    def __len__(self) -> int:
+        return len(self._codes)
+
+    def __getitem__(self, c):
+        if isinstance(c, slice):
+            return tuple(self[i] for i in range(*c.indices(len(self))))
+        return reason_text(int(self._codes[c]), self._info[c].tolist(), self._tol, self._max_it)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and len(other) == len(self) and all(a == b for a, b in zip(self, other))
+
+    def __repr__(self) -> str:
+        return repr(tuple(self))
+
+
+def image_warnings(redundancy: int, cond: float, names: tuple[str, ...], corr) -> list[str]:
+    """The geometry notes of one image: a nearly singular normal matrix, and (self-calibration,
+    ``corr`` its ``(u, u)`` correlations) interior parameters the geometry does not separate."""
+    if redundancy <= 0:
+        return ["no redundancy (3 points): sigma0 and the covariance are undetermined"]
+    warn = []
+    if not cond < CONDITION_WARNING:
+        warn.append(f"normal matrix nearly singular (condition {cond:.2e}): the geometry does not "
+                    f"determine all of {names}")
+    u = len(names)
+    if u > 6:
+        # exterior pairs (Xs with phi, Ys with omega) are highly correlated in every narrow-angle
+        # resection and still well determined; the warning is for the self-calibrated interior
+        iu = np.triu_indices(u, 1)
+        hi = (np.abs(corr[iu]) > CORRELATION_WARNING) & (iu[1] >= 6)
+        for a, b in zip(iu[0][hi], iu[1][hi]):
+            warn.append(f"correlation({names[a]}, {names[b]}) = {corr[a, b]:+.5f}: not separable with this geometry")
+    return warn
+
+
+def image_result(exterior: Exterior, interior: Interior, *, sigma0, covariance_full, std, names, covariance_system,
+                 residuals, iterations, converged, reason, redundancy, start, warnings) -> ResectionResult:
+    """One image's :class:`ResectionResult` (sigma0, covariance and std None without redundancy)."""
+    if redundancy <= 0:
+        sigma0 = covariance_full = std = None
+    return ResectionResult(
+        exterior=exterior, interior=interior, sigma0=None if sigma0 is None else float(sigma0),
+        covariance=None if covariance_full is None else covariance_full[:6, :6], covariance_full=covariance_full,
+        std=std, parameter_names=names, covariance_system=covariance_system, residuals=residuals,
+        iterations=int(iterations), converged=bool(converged), reason=reason, redundancy=int(redundancy),
+        inliers=np.ones(residuals.shape[0], dtype=bool), start=start, warnings=tuple(warnings),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResectionResult:
+    """Outcome of :func:`resect_batch`: per-image arrays, and a :class:`ResectionResult` per image
+    on indexing or iteration (built on demand: a block of thousands of images stays arrays).
+
+    Attributes (C images, u unknowns)
+    ----------
+    positions : ``(C, 3)`` projection centres; rotations : ``(C, 3|4)`` in ``system``.
+    sigma0 : ``(C,)`` (NaN where the redundancy is 0); covariance_full : ``(C, u, u)``;
+    std : ``(C, u)``; iterations, converged : ``(C,)``; reasons : C strings; redundancy : ``(C,)``.
+    residuals : ``(K, 2)`` observed minus computed, mm, in the caller's observation order.
+    """
+
+    system: str
+    positions: np.ndarray
+    rotations: np.ndarray
+    sigma0: np.ndarray
+    covariance_full: np.ndarray
+    std: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    reasons: Sequence[str]
+    redundancy: np.ndarray
+    residuals: np.ndarray
+    parameter_names: tuple[str, ...]
+    covariance_system: str
+    _interiors: tuple = field(repr=False)
+    _calib: tuple = field(repr=False)
+    _params: np.ndarray = field(repr=False)
+    _obs: tuple = field(repr=False)  # (order (None: the identity), starts, counts)
+    _methods: tuple = field(repr=False)
+    _warn: tuple = field(repr=False)  # (cond (C,), corr (C, u, u) or None without self-calibration)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """``(C, 6, 6)`` exterior covariances."""
+        return self.covariance_full[:, :6, :6]
+
+    def __len__(self) -> int:
+        return self.positions.shape[0]
+
+    def __iter__(self):
+        return (self[c] for c in range(len(self)))
+
+    def __getitem__(self, c: int) -> ResectionResult:
+        C = len(self)
+        if not isinstance(c, (int, np.integer)) or not -C <= c < C:
+            raise IndexError(f"image index {c!r} out of range for {C} images")
+        c = int(c) % C
+        order, starts, counts = self._obs
+        intr = self._interiors[c]
+        if self._calib:
+            intr = intr.with_(**{INTERIOR_NAMES[i]: float(self._params[c, 6 + j]) for j, i in enumerate(self._calib)})
+        corr = None if self._warn[1] is None else self._warn[1][c]
+        warn = image_warnings(int(self.redundancy[c]), self._warn[0][c], self.parameter_names, corr)
+        if order is None:  # observations already in image order
+            rows = slice(int(starts[c]), int(starts[c] + counts[c]))
+        else:
+            rows = np.sort(order[starts[c]:starts[c] + counts[c]])
+        return image_result(
+            Exterior(self.positions[c], self.rotations[c], self.system), intr, sigma0=self.sigma0[c],
+            covariance_full=self.covariance_full[c], std=self.std[c], names=self.parameter_names,
+            covariance_system=self.covariance_system, residuals=self.residuals[rows].copy(),
+            iterations=self.iterations[c], converged=self.converged[c], reason=self.reasons[c],
+            redundancy=self.redundancy[c], start=self._methods[c], warnings=warn,
+        )

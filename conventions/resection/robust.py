@@ -1,0 +1,147 @@
+"""Resection with gross errors: RANSAC with Grunert's P3P, then least squares on the inliers.
+
+Three steps, as PoseLib's RANSAC loop (``ransac_impl.h``: sample, solve the minimal problem, score
+the hypotheses, refine the best): :func:`_sample` draws minimal sets of three distinct points,
+:func:`_score` counts each P3P hypothesis' inliers, :func:`_refine` runs the least squares on the
+inliers until the inlier set is stable. The projection of both scoring steps is
+``starts.project``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..camera import Exterior, Interior
+from . import problem as _problem
+from . import reference as _reference
+from . import starts as _starts
+from .results import ResectionError, ResectionResult
+
+__all__ = ["resect_robust"]
+
+#: hypotheses per batch of the sampling loop (all P3P roots of a batch are solved together)
+_BATCH = 64
+#: rounds of least squares on the inliers, at most, before the inlier set must be stable
+_REFINE_ROUNDS = 5
+
+
+def _sample(rng, n: int, S: int) -> np.ndarray:
+    """``(S', 3)`` minimal sets of three distinct point indices (S' <= S: sets with a repeated
+    point are dropped)."""
+    idx = np.argsort(rng.random((S, n)), axis=1)[:, :3] if n < 64 else rng.integers(0, n, (S, 3))
+    distinct = (idx[:, 0] != idx[:, 1]) & (idx[:, 0] != idx[:, 2]) & (idx[:, 1] != idx[:, 2])
+    return idx[distinct]
+
+
+def _inliers(R, Xs, f, X_local, xy_red, threshold_mm: float) -> np.ndarray:
+    """``(H, N)`` the observations within ``threshold_mm`` of the poses' projections, in front."""
+    pr, Zbar = _starts.project(R, Xs, f, X_local)
+    return (Zbar < 0) & (np.sum((pr - xy_red[None]) ** 2, axis=2) < threshold_mm**2)
+
+
+def _score(rays, X_local, xy_red, f, idx, threshold_mm: float):
+    """The P3P hypotheses of the minimal sets ``idx`` and the inlier count of the best:
+    (count, (R, Xs)) or (0, None) when no set gives a pose."""
+    R, Xs, valid = _starts.p3p(rays[idx], X_local[idx])
+    R, Xs = R[valid], Xs[valid]
+    if R.shape[0] == 0:
+        return 0, None
+    cnt = _inliers(R, Xs, f, X_local, xy_red, threshold_mm).sum(axis=1)
+    h = int(np.argmax(cnt))
+    return int(cnt[h]), (R[h], Xs[h])
+
+
+def _ransac(xy_red, X_local, f, threshold_mm, confidence, max_trials, rng):
+    """The best P3P pose (R, Xs) in the shifted frame, its inlier count and the trials drawn."""
+    n = X_local.shape[0]
+    rays = np.concatenate([xy_red, -np.full((n, 1), f)], axis=1)
+    best_count, best = 2, None
+    trials, needed = 0, max_trials
+    while trials < min(needed, max_trials):
+        S = min(_BATCH, max_trials - trials)
+        idx = _sample(rng, n, S)
+        trials += S
+        if idx.shape[0] == 0:
+            continue
+        count, pose = _score(rays, X_local, xy_red, f, idx, threshold_mm)
+        if count > best_count:
+            best_count, best = count, pose
+            eps = best_count / n  # the adaptive trial count (Hartley & Zisserman eq. 4.18)
+            with np.errstate(divide="ignore"):
+                needed = int(np.ceil(np.log(1 - confidence) / np.log(max(1 - eps**3, 1e-300)))) if eps < 1 else 0
+    return best, best_count, trials
+
+
+def _refine(xy, X, interior, start: Exterior, mask, threshold_mm, opts):
+    """Least squares on the inliers ``mask``, the inlier set recomputed from its solution, until it
+    is stable (at most ``_REFINE_ROUNDS`` rounds): (result, residuals of all points, mask)."""
+    for _ in range(_REFINE_ROUNDS):
+        if mask.sum() < 4:
+            raise ResectionError(f"only {int(mask.sum())} inliers left at threshold {threshold_mm} mm")
+        prob = _problem.build(xy[mask], X[mask], None, 1, interior, opts, start=start, sigma_xy=None)
+        res = _reference.solve(prob)[0]
+        e, i = res.exterior, res.interior
+        pr, Zbar = _starts.project(e.R[None], e.position[None], i.f, X)
+        v_all = xy - (pr[0] + np.array([i.x0, i.y0]))
+        new = (Zbar[0] < 0) & (np.sum(v_all**2, axis=1) < threshold_mm**2)
+        start = res.exterior
+        if np.array_equal(new, mask):
+            break
+        mask = new
+    return res, v_all, mask
+
+
+def resect_robust(
+    xy_photo,
+    X_world,
+    interior: Interior,
+    *,
+    threshold_mm: float,
+    system: str = "phi-omega-kappa",
+    confidence: float = 0.9999,
+    max_trials: int = 10000,
+    seed: int | None = 0,
+    calibrate=None,
+    max_iterations: int = 50,
+    tol_mm: float = 1e-10,
+) -> ResectionResult:
+    """Resection with gross errors: RANSAC with Grunert's P3P, then least squares on the inliers.
+
+    Hypotheses are drawn in vectorised batches (all P3P roots of a batch solved together) until
+    the adaptive trial count for ``confidence`` is reached (Fischler & Bolles 1981; Hartley &
+    Zisserman eq. 4.18). An observation is an inlier when its reprojection error is below
+    ``threshold_mm`` (mm in the image; e.g. 3 sigma) and the point is in front of the camera. The
+    least squares runs on the inliers, the inlier set is recomputed from its solution, and the
+    least squares runs again until the set is stable (at most 5 rounds). ``result.inliers`` is the
+    (N,) mask; ``result.residuals`` covers all points.
+    """
+    xy, X = _problem.check_points(xy_photo, X_world)
+    _problem.check_interior(interior)
+    if not (threshold_mm > 0):
+        raise ValueError(f"threshold_mm must be > 0, got {threshold_mm!r}")
+    if not (0 < confidence < 1):
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    _problem.check_distortion([interior])
+    _problem.check_shape(X)
+    n = X.shape[0]
+    origin = X.mean(axis=0)
+    X_local = X - origin
+    xy_red = xy - np.array([interior.x0, interior.y0])
+    best, best_count, trials = _ransac(xy_red, X_local, interior.f, threshold_mm, confidence, max_trials,
+                                       np.random.default_rng(seed))
+    if best is None or best_count < 4:
+        raise ResectionError(
+            f"RANSAC found no pose with more than {best_count} inliers at threshold {threshold_mm} mm "
+            f"after {trials} trials; raise threshold_mm or check the data"
+        )
+    opts = _problem.settings(system, calibrate, max_iterations, tol_mm)
+    start = Exterior.from_matrix(best[1] + origin, best[0], opts.lsq_system)
+    mask = _inliers(best[0][None], best[1][None], interior.f, X_local, xy_red, threshold_mm)[0]
+    res, v_all, mask = _refine(xy, X, interior, start, mask, threshold_mm, opts)
+    return ResectionResult(
+        exterior=res.exterior, interior=res.interior, sigma0=res.sigma0, covariance=res.covariance,
+        covariance_full=res.covariance_full, std=res.std, parameter_names=res.parameter_names,
+        covariance_system=res.covariance_system, residuals=v_all, iterations=res.iterations,
+        converged=res.converged, reason=res.reason + f"; RANSAC {trials} trials, {int(mask.sum())}/{n} inliers",
+        redundancy=res.redundancy, inliers=mask, start="p3p-ransac", warnings=res.warnings,
+    )
