@@ -6,8 +6,8 @@ as the seed paper's ``dxy_dM`` (eq 9) contracted with ``dM/dparams`` (eqs 10-13)
 equations accumulated directly (no 2N x 6 matrix). ``conventions.resection.compiled`` drives it and
 decodes its output (the layout below) in one place.
 
-Entry points: :func:`image_facts` (the duplicate / collinearity / coplanarity facts of every image,
-which the problem checks) and :func:`solve_images` (start, iterations, covariance and the output
+Entry points: :func:`prepare` (the origin shift, and the duplicate / collinearity / coplanarity
+facts of every image, which the problem checks) and :func:`solve_images` (start, iterations, covariance and the output
 rotation of every image). Functions above 80 lines, on purpose: :func:`evaluate_into` and
 :func:`gram` (their sums and the pose's constants live in registers; helpers would spill them and
 reference-count their arrays per call) and :func:`_iterate` (the loop's state in scalars).
@@ -23,7 +23,7 @@ from .linalg import condition, inverse, jacobi_eig, solve_inplace
 from .rotations import from_matrix, rotation
 from .starts import dlt_start, planar_start
 
-__all__ = ["image_facts", "solve_images", "evaluate", "check_image"]
+__all__ = ["prepare", "shift_origin", "image_facts", "solve_images", "evaluate", "check_image"]
 
 _njit = numba.njit(cache=True, nogil=True, boundscheck=False)
 _njit_inline = numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -47,15 +47,42 @@ EVAL_BLOCK = 64
 
 
 @_njit
-def image_facts(X, starts, counts):
-    """:func:`check_image` of every image: (dup (C,) bool, lin (C,), plan (C,))."""
+def shift_origin(X):
+    """The centroid of the points X (K, 3) and X minus it: (origin (3,), X_local (K, 3))."""
+    K = X.shape[0]
+    o = np.zeros(3)
+    for k in range(K):
+        for i in range(3):
+            o[i] += X[k, i]
+    for i in range(3):
+        o[i] /= K
+    X_local = np.empty((K, 3))
+    for k in range(K):
+        for i in range(3):
+            X_local[k, i] = X[k, i] - o[i]
+    return o, X_local
+
+
+@_njit
+def prepare(X, starts, counts, collinear_ratio):
+    """:func:`shift_origin` and :func:`image_facts` in one call: (origin, X_local, flagged, lin, plan)."""
+    o, X_local = shift_origin(X)
+    flagged, lin, plan = image_facts(X_local, starts, counts, collinear_ratio)
+    return o, X_local, flagged, lin, plan
+
+
+@_njit
+def image_facts(X, starts, counts, collinear_ratio):
+    """:func:`check_image` of every image: (flagged, lin (C,), plan (C,)), ``flagged`` when an
+    image has a duplicated point or its s2/s1 is not at least ``collinear_ratio``."""
     C = starts.shape[0]
-    dup = np.zeros(C, dtype=np.bool_)
     lin = np.empty(C)
     plan = np.empty(C)
+    flagged = False
     for c in range(C):
-        dup[c], lin[c], plan[c] = check_image(X, starts[c], counts[c])
-    return dup, lin, plan
+        dup, lin[c], plan[c] = check_image(X, starts[c], counts[c])
+        flagged = flagged or dup or not (lin[c] >= collinear_ratio)
+    return flagged, lin, plan
 
 
 @_njit
@@ -539,11 +566,14 @@ def solve_image(c, xy, X, w, starts, counts, f, x0, y0, code, out_code, method, 
 
 @_njit
 def solve_images(xy, X, w, starts, counts, f, x0, y0, code, out_code, method, params0, max_it, tol):
-    """:func:`solve_image` of every image, one after the other: (F, I, v)."""
+    """:func:`solve_image` of every image, one after the other: (F, I, v, the number of images
+    whose status is not STATUS_OK)."""
     C = starts.shape[0]
     F = np.zeros((C, F_SIZE))
     I = np.zeros((C, I_SIZE), dtype=np.int64)
     v = np.empty((X.shape[0], 2))
+    failed = 0
     for c in range(C):
         solve_image(c, xy, X, w, starts, counts, f, x0, y0, code, out_code, method, params0, max_it, tol, F, I, v)
-    return F, I, v
+        failed += 1 if I[c, I_STATUS] != STATUS_OK else 0
+    return F, I, v, failed

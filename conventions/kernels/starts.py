@@ -6,8 +6,10 @@ the start's parameters (Xs, rotation of the system ``code``) and returns False w
 fails (the driver then raises the start's error). tests/test_resection_fast.py checks both
 against the NumPy starts.
 
-``dlt_moments`` is one long loop on purpose: its 40 sums stay in registers and LLVM vectorises the
-loop; split into helpers, they would go through memory.
+Above 80 lines, on purpose: ``dlt_moments`` is one long loop whose 40 sums stay in registers (LLVM
+vectorises it; split into helpers, they would go through memory); ``planar_start`` and
+``dlt_start`` are one pass each over the image's points and a few small matrices, kept whole so
+that their scratch arrays are not passed (and reference-counted) between helpers.
 """
 
 from __future__ import annotations

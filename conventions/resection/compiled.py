@@ -38,10 +38,14 @@ PARALLEL_MIN_OBSERVATIONS = 4000
 _KERNEL_STARTS = {"dlt": _kernel.METHOD_DLT, "planar": _kernel.METHOD_PLANAR}
 
 
+def _codes(opts) -> tuple[int | None, int | None]:
+    """The kernel's (estimation, output) system codes of the options ``opts``."""
+    return _krot.system_code(opts.lsq_system), _krot.output_code(opts.system)
+
+
 def takes(opts) -> bool:
     """Whether the kernel solves problems with the options ``opts`` (a ``problem.Settings``)."""
-    return (not opts.calib_idx and _krot.system_code(opts.lsq_system) is not None
-            and _krot.output_code(opts.system) is not None)
+    return not opts.calib_idx and None not in _codes(opts)
 
 
 # --------------------------------------------------------------------------------------------
@@ -90,29 +94,33 @@ def _in_shares(run, starts, counts) -> list:
 
 
 def image_facts(parallel: bool):
-    """The ``facts`` of ``problem.build``: the kernel's duplicate / shape facts of every image."""
+    """The ``facts`` of ``problem.build``: the kernel's origin shift and the duplicate / shape
+    facts of every image."""
 
-    def facts(X_local, starts, counts):
-        if not _threaded(parallel, starts, counts):
-            return _kernel.image_facts(X_local, starts, counts)
+    def facts(X, starts, counts, collinear_ratio):
+        if not (parallel and _threaded(parallel, starts, counts)):
+            return _kernel.prepare(X, starts, counts, collinear_ratio)
+        origin, X_local = _kernel.shift_origin(X)
         # copies, not views: the compiled code's reference counting of an array it reads writes to
         # that array's (atomic) counter, and threads sharing one counter stall on its cache line
         parts = _in_shares(lambda a, b, lo, hi: _kernel.image_facts(X_local[lo:hi].copy(), starts[a:b] - lo,
-                                                                    counts[a:b].copy()), starts, counts)
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+                                                                    counts[a:b].copy(), collinear_ratio),
+                           starts, counts)
+        return (origin, X_local, any(p[0] for p in parts), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]))
 
     return facts
 
 
-def _run_kernel(problem, method, params0, parallel: bool):
-    """(F, I, v) of the kernel over every image, in shares on threads where that pays."""
+def _run_kernel(problem, consts, method, params0, parallel: bool):
+    """(F, I, v, failed) of the kernel over every image, in shares on threads where that pays."""
     opts = problem.settings
-    consts = (_krot.system_code(opts.lsq_system), _krot.output_code(opts.system))
     limits = (opts.max_iterations, opts.tol_mm)
     xy, X, w, starts, counts = problem.xy, problem.X_local, problem.w, problem.starts, problem.counts
     f, x0, y0 = problem.f, problem.x0, problem.y0
-    if not _threaded(parallel, starts, counts):
-        return _kernel.solve_images(xy, X, w, starts, counts, f, x0, y0, *consts, method, params0, *limits)
+    if not (parallel and _threaded(parallel, starts, counts)):
+        return _kernel.solve_images(xy, X, w, starts, counts, f, x0, y0, consts[0], consts[1], method, params0,
+                                    opts.max_iterations, opts.tol_mm)
 
     def share(a, b, lo, hi):
         return _kernel.solve_images(xy[lo:hi].copy(), X[lo:hi].copy(), w[lo:hi].copy(), starts[a:b] - lo,
@@ -120,7 +128,7 @@ def _run_kernel(problem, method, params0, parallel: bool):
                                     method[a:b].copy(), params0[a:b].copy(), *limits)
 
     parts = _in_shares(share, starts, counts)
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3)) + (sum(p[3] for p in parts),)
 
 
 # --------------------------------------------------------------------------------------------
@@ -150,7 +158,7 @@ def _decode(F, I, n_rot: int) -> _Output:
         params=F[:, k.F_PARAMS:k.F_PARAMS + 6], covariance=F[:, k.F_COV:k.F_COV + 36].reshape(-1, 6, 6),
         std=F[:, k.F_STD:k.F_STD + 6], sigma0=F[:, k.F_SIGMA0], cond=F[:, k.F_COND], info=F[:, k.F_INFO:k.F_INFO + 3],
         rotations=F[:, k.F_ROT:k.F_ROT + n_rot], iterations=I[:, k.I_ITERATIONS],
-        converged=I[:, k.I_CONVERGED].astype(bool), reason=I[:, k.I_REASON], status=I[:, k.I_STATUS],
+        converged=I[:, k.I_CONVERGED] > 0, reason=I[:, k.I_REASON], status=I[:, k.I_STATUS],
         behind=I[:, k.I_BEHIND],
     )
 
@@ -159,7 +167,8 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
     """The errors of the reference solver, in its order: a failed start (the first image), points
     behind the camera at the start, an exactly singular image, an output rotation that does not exist."""
     status = out.status
-    failed = np.flatnonzero((status == _kernel.STATUS_START_FAILED) | numpy_failed)
+    failed = status == _kernel.STATUS_START_FAILED
+    failed = np.flatnonzero(failed if numpy_failed is None else failed | numpy_failed)
     if failed.size:
         c = int(failed[0])
         raise _starts.start_failed(c, problem.methods[c])
@@ -183,17 +192,19 @@ def _solve(problem, parallel: bool) -> tuple[_Output, np.ndarray]:
     C = problem.n_images
     method = np.array([_KERNEL_STARTS.get(m, _kernel.METHOD_GIVEN) for m in problem.methods], dtype=np.int64)
     params0 = np.zeros((C, 6))
-    numpy_failed = np.zeros(C, dtype=bool)
-    given = method == _kernel.METHOD_GIVEN
-    if given.any():  # the starts the kernel does not make
+    numpy_failed = None
+    if any(m not in _KERNEL_STARTS for m in problem.methods):  # the starts the kernel does not make
+        given = method == _kernel.METHOD_GIVEN
         R0, Xs0, ok = _starts.make(problem, given)
         numpy_failed = given & ~ok
         use = given & ok
         params0[use] = _starts.parameters(opts.lsq_system, R0[use], Xs0[use])
         method[numpy_failed] = _kernel.METHOD_SKIP
-    F, I, v = _run_kernel(problem, method, params0, parallel)
-    out = _decode(F, I, 4 if _krot.output_code(opts.system) == _krot.OUT_QUATERNION else 3)
-    _raise_failures(problem, out, numpy_failed)
+    codes = _codes(opts)
+    F, I, v, failed = _run_kernel(problem, codes, method, params0, parallel)
+    out = _decode(F, I, 4 if codes[1] == _krot.OUT_QUATERNION else 3)
+    if failed or (numpy_failed is not None and numpy_failed.any()):
+        _raise_failures(problem, out, numpy_failed)
     return out, v
 
 

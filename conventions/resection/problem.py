@@ -7,9 +7,9 @@ points, and the start (its name, its requirements, the method each image gets). 
 is valid: the solvers raise only what the data decide while solving (a failed start, points
 behind the camera at the start).
 
-The duplicate / collinearity / coplanarity facts of each image come from NumPy here, or from the
-compiled solver's own pass over the points (``facts=``): where that pass flags an image, the
-NumPy check runs and words the error.
+The duplicate / collinearity / coplanarity facts of each image (and the origin shift) come from
+NumPy here, or from the compiled solver's own pass over the points (``facts=``): where that pass
+flags an image, the NumPy check runs and words the error.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class Settings:
     tol_mm: float
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False)
 class Problem:
     """A valid resection of C images, observations sorted by image (K in all).
 
@@ -229,24 +229,29 @@ def _shape_ratios(X_s, cam, starts, counts) -> tuple[np.ndarray, np.ndarray]:
     return lin, plan
 
 
-def _geometry(X_s, X_local, cam, order, starts, counts, facts) -> tuple[np.ndarray, np.ndarray]:
-    """(lin, plan) per image after the duplicate and collinearity checks."""
-    if facts is not None:
-        dup, lin, plan = facts(X_local, starts, counts)
-        if not dup.any() and np.all(lin >= COLLINEAR_RATIO):
-            return lin, plan
-    _check_duplicates(X_s, cam, order, starts.shape[0])
-    return _shape_ratios(X_s, cam, starts, counts)
+def _geometry(X_s, cam, order, starts, counts, facts):
+    """(origin, X_local, lin, plan): the origin shift, and the shape ratios of each image after the
+    duplicate and collinearity checks."""
+    if facts is None:
+        origin = np.add.reduce(X_s, axis=0) / X_s.shape[0]  # = X_s.mean(axis=0), without mean's overhead
+        X_local, flagged = X_s - origin, True
+    else:
+        origin, X_local, flagged, lin, plan = facts(X_s, starts, counts, COLLINEAR_RATIO)
+    if flagged:
+        _check_duplicates(X_s, cam, order, starts.shape[0])
+        lin, plan = _shape_ratios(X_s, cam, starts, counts)
+    return origin, X_local, lin, plan
 
 
 def _sort_by_image(cam_idx, C: int, K: int):
     """(order or None, sorted cam, starts, counts), raising where an image has < 3 points."""
-    if C == 1:
-        order, cam, counts = None, np.zeros(K, dtype=np.intp), np.array([K], dtype=np.int64)
-    else:
-        order = None if bool(np.all(cam_idx[1:] >= cam_idx[:-1])) else np.argsort(cam_idx, kind="stable")
-        cam = cam_idx if order is None else cam_idx[order]
-        counts = np.bincount(cam, minlength=C).astype(np.int64)
+    if C == 1 and K >= 3:
+        return None, np.zeros(K, dtype=np.intp), np.zeros(1, dtype=np.int64), np.array([K], dtype=np.int64)
+    if cam_idx is None:
+        cam_idx = np.zeros(K, dtype=np.intp)
+    order = None if bool(np.all(cam_idx[1:] >= cam_idx[:-1])) else np.argsort(cam_idx, kind="stable")
+    cam = cam_idx if order is None else cam_idx[order]
+    counts = np.bincount(cam, minlength=C).astype(np.int64)
     few = np.flatnonzero(counts < 3)
     if few.size:
         raise ValueError(
@@ -262,8 +267,9 @@ def build(xy, X, cam_idx, C: int, interior, opts: Settings, *, start, sigma_xy,
           facts: Callable | None = None) -> Problem:
     """The checked problem of checked point arrays (``check_points`` / ``check_batch_points``).
 
-    ``cam_idx`` None: one image. ``facts(X_local, starts, counts) -> (dup, lin, plan)``: the
-    compiled solver's shape facts of each image (None: NumPy's).
+    ``cam_idx`` None: one image. ``facts(X, starts, counts, collinear_ratio) -> (origin, X_local,
+    flagged, lin, plan)``: the compiled solver's origin shift and shape facts of each image, with
+    ``flagged`` where an image may hold a duplicate or collinear points (None: NumPy's).
     """
     interiors = _interior_list(interior, C)
     order, cam, starts, counts = _sort_by_image(cam_idx, C, xy.shape[0])
@@ -272,14 +278,13 @@ def build(xy, X, cam_idx, C: int, interior, opts: Settings, *, start, sigma_xy,
         xy_s, X_s = np.ascontiguousarray(xy), np.ascontiguousarray(X)
     else:
         xy_s, X_s, w = xy[order], X[order], w[order]
-    origin = X_s.mean(axis=0)
-    X_local = X_s - origin
-    lin, plan = _geometry(X_s, X_local, cam, order, starts, counts, facts)
+    origin, X_local, lin, plan = _geometry(X_s, cam, order, starts, counts, facts)
     methods, exteriors = _starts.choose(start, counts, plan)
-    if isinstance(interior, Interior):
+    if isinstance(interior, Interior) and C > 1:
         f, x0, y0 = np.full(C, interior.f), np.full(C, interior.x0), np.full(C, interior.y0)
     else:
-        f, x0, y0 = (np.array([getattr(i, a) for i in interiors]) for a in ("f", "x0", "y0"))
+        f, x0, y0 = (np.array([i.f for i in interiors]), np.array([i.x0 for i in interiors]),
+                     np.array([i.y0 for i in interiors]))
     return Problem(xy=xy_s, X=X_s, X_local=X_local, origin=origin, w=w, order=order, cam=cam, starts=starts,
                    counts=counts, interiors=tuple(interiors), f=f, x0=x0, y0=y0, settings=opts, methods=methods,
                    exteriors=exteriors, lin=lin, plan=plan)

@@ -137,8 +137,12 @@ def _residual_eval(params, model: _Model, obs: _Observations):
     f, x0, y0 = model.interior(params)
     M = projection_matrix(f, params[:, :3], _rot.get(model.system).matrix(params[:, 3:6]))
     cam = obs.cam
-    Xh = np.concatenate([obs.X, np.ones((obs.X.shape[0], 1))], axis=1)
-    UVL = np.einsum("kij,kj->ki", M[cam], Xh)
+    C, K = M.shape[0], obs.X.shape[0]
+    Xh = np.concatenate([obs.X, np.ones((K, 1))], axis=1)
+    if obs.uniform:  # (C, n, 4) @ (C, 4, 3): one batched matrix product
+        UVL = (Xh.reshape(C, -1, 4) @ np.swapaxes(M, 1, 2)).reshape(K, 3)
+    else:
+        UVL = np.einsum("kij,kj->ki", M[cam], Xh)
     lam = UVL[:, 2]
     ok = lam < 0
     with np.errstate(divide="ignore", invalid="ignore"):

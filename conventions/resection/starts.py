@@ -83,7 +83,7 @@ def choose(start, counts, plan) -> tuple[tuple[str, ...], tuple[Exterior, ...] |
     if not isinstance(start, str) or start not in START_NAMES:
         raise ValueError(f"start must be 'auto', 'dlt', 'planar', 'vertical', 'p3p' or an Exterior, got {start!r}")
     if start == "auto":
-        return tuple(choose_one(n, p) for n, p in zip(counts.tolist(), plan.tolist())), None
+        return tuple(map(choose_one, counts.tolist(), plan.tolist())), None
     for n, p in zip(counts.tolist(), plan.tolist()):
         if start == "dlt":
             require_dlt(n, p)
@@ -158,8 +158,14 @@ def segment_sum(values: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> n
 
 
 def _gram(rows, starts, counts):
-    """``sum rows^T rows`` per image: (K, r, m) -> (C, m, m)."""
-    return segment_sum(np.einsum("kri,krj->kij", rows, rows), starts, counts)
+    """``sum rows^T rows`` per image: (K, r, m) -> (C, m, m), one matrix product per image (outside
+    the iterations: a (K, m, m) array of outer products would cost more than the loop)."""
+    m = rows.shape[-1]
+    out = np.empty((starts.shape[0], m, m))
+    for c, (s, n) in enumerate(zip(starts.tolist(), counts.tolist())):
+        block = rows[s:s + n].reshape(-1, m)
+        out[c] = block.T @ block
+    return out
 
 
 def dlt(xy_red, X, f: float):
