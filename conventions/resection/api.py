@@ -21,14 +21,13 @@ __all__ = ["resect", "resect_batch", "dlt_start"]
 _BACKENDS = ("numba", "numpy")
 
 
-def _build(backend, xy, X, cam_idx, C, interior, *, system, start, calibrate, sigma_xy, max_iterations, tol_mm,
-           parallel=False):
+def _build(backend, xy, X, cam_idx, C, interior, *, system, start, calibrate, sigma_xy, max_iterations, tol_mm):
     """(the problem, its solver's module): the solver chosen from the options, before any work."""
     if backend not in _BACKENDS:
         raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     opts = _problem.settings(system, calibrate, max_iterations, tol_mm)
     solver = _compiled if backend == "numba" and _compiled.takes(opts) else _reference
-    facts = _compiled.image_facts(parallel) if solver is _compiled else None
+    facts = _compiled.image_facts if solver is _compiled else None
     prob = _problem.build(xy, X, cam_idx, C, interior, opts, start=start, sigma_xy=sigma_xy, facts=facts)
     return prob, solver
 
@@ -129,7 +128,7 @@ def resect_batch(
     """
     xy, X, cam_idx, C = _problem.check_batch_points(xy_photo, X_world, cam_idx)
     prob, solver = _build(backend, xy, X, cam_idx, C, interior, system=system, start=start, calibrate=calibrate,
-                          sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm, parallel=bool(parallel))
+                          sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm)
     return _compiled.solve(prob, bool(parallel)) if solver is _compiled else solver.solve(prob)
 
 

@@ -93,23 +93,11 @@ def _in_shares(run, starts, counts) -> list:
     return [run(*bounds[0], *rows[0])] + [fut.result() for fut in futures]
 
 
-def image_facts(parallel: bool):
+def image_facts(X, starts, counts, collinear_ratio):
     """The ``facts`` of ``problem.build``: the kernel's origin shift and the duplicate / shape
-    facts of every image."""
-
-    def facts(X, starts, counts, collinear_ratio):
-        if not (parallel and _threaded(parallel, starts, counts)):
-            return _kernel.prepare(X, starts, counts, collinear_ratio)
-        origin, X_local = _kernel.shift_origin(X)
-        # copies, not views: the compiled code's reference counting of an array it reads writes to
-        # that array's (atomic) counter, and threads sharing one counter stall on its cache line
-        parts = _in_shares(lambda a, b, lo, hi: _kernel.image_facts(X_local[lo:hi].copy(), starts[a:b] - lo,
-                                                                    counts[a:b].copy(), collinear_ratio),
-                           starts, counts)
-        return (origin, X_local, any(p[0] for p in parts), np.concatenate([p[1] for p in parts]),
-                np.concatenate([p[2] for p in parts]))
-
-    return facts
+    facts of every image, on the calling thread (one pass over the points: cheaper than a second
+    round of the thread pool)."""
+    return _kernel.prepare(X, starts, counts, collinear_ratio)
 
 
 def _run_kernel(problem, consts, method, params0, parallel: bool):
