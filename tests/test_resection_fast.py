@@ -464,22 +464,23 @@ def test_duplicate_check_finds_exactly_the_repeated_rows(n):
 
 
 def _forbid_compiled_code(monkeypatch):
-    """Every compiled entry point that Python code can call (the kernels' and the Jacobian's
-    numba dispatchers) replaced by one that raises."""
+    """Every compiled entry point that Python code can call (the numba dispatchers of every module
+    of conventions.kernels, and of matrix_model) replaced by one that raises."""
+    import importlib
+    import pkgutil
+
     import numba
 
-    import conventions.kernels.linalg
-    import conventions.kernels.resection
-    import conventions.kernels.rotations
-    import conventions.kernels.starts
+    import conventions.kernels
     import conventions.matrix_model
 
     def forbidden(*args, **kwargs):
         raise AssertionError("compiled code called on the NumPy path")
 
+    modules = [importlib.import_module(m.name) for m in pkgutil.walk_packages(conventions.kernels.__path__,
+                                                                               "conventions.kernels.")]
     patched = 0
-    for mod in (conventions.kernels.linalg, conventions.kernels.resection, conventions.kernels.rotations,
-                conventions.kernels.starts, conventions.matrix_model):
+    for mod in modules + [conventions.matrix_model]:
         for name, obj in list(vars(mod).items()):
             if isinstance(obj, numba.core.registry.CPUDispatcher):
                 monkeypatch.setattr(mod, name, forbidden)
