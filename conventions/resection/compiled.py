@@ -124,7 +124,8 @@ def _run_kernel(problem, consts, method, params0, parallel: bool):
 
 
 class _Output(NamedTuple):
-    """The kernel's per-image output (layout ``kernels.resection.F_*`` / ``I_*``), by name."""
+    """The kernel's output (layout ``kernels.resection.F_*`` / ``I_*``), by name: of every image
+    (leading axis C) from ``F``, ``I``, or of one image from their rows ``F[c]``, ``I[c]``."""
 
     params: np.ndarray  # (C, 6) Xs (shifted frame), rotation of the estimation system
     covariance: np.ndarray  # (C, 6, 6)
@@ -142,12 +143,12 @@ class _Output(NamedTuple):
 
 def _decode(F, I, n_rot: int) -> _Output:
     k = _kernel
+    Ft, It = F.T, I.T  # Ft[j]: column j of every image, or one image's number
     return _Output(
-        params=F[:, k.F_PARAMS:k.F_PARAMS + 6], covariance=F[:, k.F_COV:k.F_COV + 36].reshape(-1, 6, 6),
-        std=F[:, k.F_STD:k.F_STD + 6], sigma0=F[:, k.F_SIGMA0], cond=F[:, k.F_COND], info=F[:, k.F_INFO:k.F_INFO + 3],
-        rotations=F[:, k.F_ROT:k.F_ROT + n_rot], iterations=I[:, k.I_ITERATIONS],
-        converged=I[:, k.I_CONVERGED] > 0, reason=I[:, k.I_REASON], status=I[:, k.I_STATUS],
-        behind=I[:, k.I_BEHIND],
+        params=F[..., k.F_PARAMS:k.F_PARAMS + 6], covariance=F[..., k.F_COV:k.F_COV + 36].reshape(F.shape[:-1] + (6, 6)),
+        std=F[..., k.F_STD:k.F_STD + 6], sigma0=Ft[k.F_SIGMA0], cond=Ft[k.F_COND], info=F[..., k.F_INFO:k.F_INFO + 3],
+        rotations=F[..., k.F_ROT:k.F_ROT + n_rot], iterations=It[k.I_ITERATIONS], converged=It[k.I_CONVERGED] > 0,
+        reason=It[k.I_REASON], status=It[k.I_STATUS], behind=It[k.I_BEHIND],
     )
 
 
@@ -174,8 +175,9 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
         raise ResectionError(f"camera {int(c)}: the pose has no {opts.system.name} parameters")  # pragma: no cover
 
 
-def _solve(problem, parallel: bool) -> tuple[_Output, np.ndarray]:
-    """Starts, kernel, decoding and the data's errors of every image: (output, residuals (K, 2))."""
+def _solve(problem, parallel: bool):
+    """Starts, kernel and the data's errors of every image: the kernel's (F, I, residuals (K, 2))
+    and the output system's parameter count."""
     opts = problem.settings
     C = problem.n_images
     method = np.array([_KERNEL_STARTS.get(m, _kernel.METHOD_GIVEN) for m in problem.methods], dtype=np.int64)
@@ -190,16 +192,17 @@ def _solve(problem, parallel: bool) -> tuple[_Output, np.ndarray]:
         method[numpy_failed] = _kernel.METHOD_SKIP
     codes = _codes(opts)
     F, I, v, failed = _run_kernel(problem, codes, method, params0, parallel)
-    out = _decode(F, I, 4 if codes[1] == _krot.OUT_QUATERNION else 3)
+    n_rot = 4 if codes[1] == _krot.OUT_QUATERNION else 3
     if failed or (numpy_failed is not None and numpy_failed.any()):
-        _raise_failures(problem, out, numpy_failed)
-    return out, v
+        _raise_failures(problem, _decode(F, I, n_rot), numpy_failed)
+    return F, I, v, n_rot
 
 
 def solve(problem, parallel: bool = False) -> BatchResectionResult:
     """Every image of ``problem`` (``takes(problem.settings)``) on the kernel."""
     opts = problem.settings
-    out, v = _solve(problem, parallel)
+    F, I, v, n_rot = _solve(problem, parallel)
+    out = _decode(F, I, n_rot)
     if problem.order is None:
         residuals = v
     else:
@@ -219,13 +222,14 @@ def solve(problem, parallel: bool = False) -> BatchResectionResult:
 def solve_one(problem) -> ResectionResult:
     """The one image of ``problem`` on the kernel, its result built directly (no batch result)."""
     opts = problem.settings
-    out, v = _solve(problem, False)
+    F, I, v, n_rot = _solve(problem, False)
+    out = _decode(F[0], I[0], n_rot)
     names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
     red = 2 * int(problem.counts[0]) - 6
     return image_result(
-        Exterior(out.params[0, :3] + problem.origin, out.rotations[0], opts.system.name), problem.interiors[0],
-        sigma0=out.sigma0[0], covariance_full=out.covariance[0], std=out.std[0], names=names,
-        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations[0], converged=out.converged[0],
-        reason=reason_text(int(out.reason[0]), out.info[0].tolist(), opts.tol_mm, opts.max_iterations),
-        redundancy=red, start=problem.methods[0], warnings=image_warnings(red, out.cond[0], names, None),
+        Exterior(out.params[:3] + problem.origin, out.rotations, opts.system.name), problem.interiors[0],
+        sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, names=names,
+        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations, converged=out.converged,
+        reason=reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations),
+        redundancy=red, start=problem.methods[0], warnings=image_warnings(red, out.cond, names, None),
     )
