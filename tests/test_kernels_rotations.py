@@ -8,8 +8,9 @@ the series branch of the axis-angle formula and near 180 degrees, large Cayley p
 Tolerances: both sides evaluate the same closed forms in float64, in another order of operations:
 a few ulp of entries of size <= 1 (R, dR, and angles from arctan2 of entries of size ~1); the
 derivative of the opencv / axis-angle family divides by theta ~ 1e-2 at the series branch, which
-amplifies its rounding ten-fold (hence 5e-15 there too, as in tests/test_resection_fast.py); the
-Cayley matrix solves with ``I - S``, whose condition number ``sqrt(1 + |p|^2)`` scales its rounding.
+amplifies its rounding ten-fold (hence 5e-15 there too, as in tests/test_resection_fast.py). A
+Cayley matrix formed with ``(I - S)^-1`` carries rounding amplified by the condition number
+``sqrt(1 + |p|^2)`` of ``I - S``: the bound for large parameters scales with ``|p|``.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def test_compiled_matrix_and_derivative_match_registry(name, kind):
     for p in params:
         R, D = np.empty((3, 3)), np.empty((3, 3, 3))
         KR.rotation(code, np.ascontiguousarray(p), R, D)
-        # Cayley solves with I - S, whose condition number is sqrt(1 + |p|^2): rounding grows with |p|
+        # a Cayley form through (I - S)^-1 has rounding growing with cond(I - S) = sqrt(1 + |p|^2)
         scale = max(1.0, float(np.linalg.norm(p))) if name == "cayley" else 1.0
         np.testing.assert_allclose(R, sys_.matrix(p), rtol=0, atol=2e-15 * scale, err_msg=f"{name} {p.tolist()}")
         np.testing.assert_allclose(D, sys_.d_matrix(p), rtol=0, atol=5e-15 * scale, err_msg=f"{name} {p.tolist()}")

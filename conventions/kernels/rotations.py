@@ -13,7 +13,6 @@ import numba
 import numpy as np
 
 from .. import rotations as _rot
-from .linalg import inverse
 
 __all__ = ["SYSTEM_CODES", "OUT_QUATERNION", "system_code", "output_code", "rotation", "from_matrix"]
 
@@ -75,12 +74,6 @@ def mm3(A, B, out):
     for i in range(3):
         for j in range(3):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-
-
-@_njit
-def mmm3(A, B, C, out, tmp):
-    mm3(A, B, tmp)
-    mm3(tmp, C, out)
 
 
 @_njit
@@ -211,26 +204,31 @@ def rotation(code, p, R, D):
                 R[i, j] = Ra[j, i] * Fj
                 for k in range(3):
                     D[k, i, j] = Da[k, j, i] * Fj
-    else:  # cayley: R = (I + S)(I - S)^-1, dR = (I + R) dS (I - S)^-1
-        tmp = np.empty((3, 3))
-        a, b, c = p[0], p[1], p[2]
-        S = np.zeros((3, 3))
-        S[0, 1], S[0, 2], S[1, 0], S[1, 2], S[2, 0], S[2, 1] = -c, -b, c, -a, b, a
-        ImS = np.eye(3) - S
-        inv = np.empty((3, 3))
-        inverse(ImS, inv)  # I - S is never singular (S skew-symmetric)
-        IpS = np.eye(3) + S
-        mm3(IpS, inv, R)
-        IpR = np.eye(3) + R
-        for k in range(3):
-            basis = np.zeros((3, 3))
-            if k == 0:
-                basis[1, 2], basis[2, 1] = -1.0, 1.0
-            elif k == 1:
-                basis[0, 2], basis[2, 0] = -1.0, 1.0
-            else:
-                basis[0, 1], basis[1, 0] = -1.0, 1.0
-            mmm3(IpR, basis, inv, D[k], tmp)
+    else:
+        _cayley(p, R, D)
+
+
+@_njit
+def _cayley(p, R, D):
+    """Cayley ``R = (I + S)(I - S)^-1`` evaluated as the rotation of its quaternion (1, a, -b, c),
+    scaled by its largest component (``R`` is homogeneous of degree 0 in q), which keeps ``R``
+    orthonormal to rounding where ``I - S`` is ill-conditioned (near 180 degrees); dR/dp from
+    dR/dq = (dP / |q|^2 - 2 q P / |q|^4) / scale. The formulas of ``rotations._quaternion_matrix``."""
+    q = np.empty(4)
+    q[0], q[1], q[2], q[3] = 1.0, p[0], -p[1], p[2]
+    scale = max(max(abs(q[0]), abs(q[1])), max(abs(q[2]), abs(q[3])))
+    for i in range(4):
+        q[i] /= scale
+    n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+    P = np.empty((3, 3))
+    dP = np.empty((4, 3, 3))
+    quat_poly(q, P, dP)
+    for a in range(3):
+        for b in range(3):
+            R[a, b] = P[a, b] / n2
+            # d(1, a, -b, c)/d(a, b, c) picks q1, -q2, q3
+            for m, (qi, sgn) in enumerate(((1, 1.0), (2, -1.0), (3, 1.0))):
+                D[m, a, b] = sgn * (dP[qi, a, b] / n2 - 2.0 * q[qi] * P[a, b] / (n2 * n2)) / scale
 
 
 @_njit
