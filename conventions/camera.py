@@ -293,6 +293,8 @@ def image_space(positions, R_world_from_cam, X_world) -> np.ndarray:
     R = np.asarray(R_world_from_cam, dtype=np.float64)
     if R.ndim == 2:
         return d @ R  # row-vector form of R^T d
+    if R.ndim == d.ndim + 1 and d.ndim >= 2 and R.shape[-3] == 1:
+        return d @ R[..., 0, :, :]  # one rotation per leading index, shared along the points axis
     return np.einsum("...ji,...j->...i", R, d)
 
 

@@ -12,14 +12,16 @@ from typing import Sequence
 import numpy as np
 
 from ..camera import Exterior, Interior
+from ..interior import PINHOLE
 
 __all__ = ["ResectionError", "ResectionResult", "BatchResectionResult", "CORRELATION_WARNING", "INTERIOR_NAMES"]
 
 #: |correlation| of a self-calibrated interior parameter with another parameter above which the
 #: result carries a warning that the geometry does not separate them (flat ground: f and Zs).
 CORRELATION_WARNING = 0.99
-#: the interior parameters that ``calibrate`` may name, in the order of the estimation vector
-INTERIOR_NAMES = ("f", "x0", "y0")
+#: the interior parameters that ``calibrate`` may name, in the order of the estimation vector:
+#: the pinhole model's
+INTERIOR_NAMES = PINHOLE.params
 #: condition number of the (Jacobi-scaled) normal matrix from which a result warns
 CONDITION_WARNING = 1e12
 

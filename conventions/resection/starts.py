@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rotations as _rot
-from ..camera import BehindCameraError, Exterior
+from ..camera import BehindCameraError, Exterior, image_space, normalised_rays
 from .results import ResectionError
 
 __all__ = ["COPLANAR_RATIO", "FLAT_RATIO", "START_NAMES", "choose", "choose_one", "dlt", "make", "parameters", "p3p",
@@ -395,11 +395,10 @@ def project(R_world_from_cam, Xs, f, X) -> tuple[np.ndarray, np.ndarray]:
     """Reduced photo coordinates of the points X (N, 3) seen from many poses R (H, 3, 3), Xs (H, 3):
     (H, N, 2) mm, and Zbar (H, N) (negative in front). The one projection of the starts'
     scoring and of ``resect_robust``."""
-    d = np.einsum("hji,hnj->hni", R_world_from_cam, X[None] - Xs[:, None, :])  # R^T (X - Xs)
-    Zbar = d[..., 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xy = -f * d[..., :2] / Zbar[..., None]
-    return xy, Zbar
+    d = image_space(Xs[:, None, :], R_world_from_cam[:, None], X[None])  # R^T (X - Xs), (H, N, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):  # hypotheses behind the camera are scored by Zbar
+        xy = f * normalised_rays(d, require_in_front=False)  # the pinhole model, reduced
+    return xy, d[..., 2]
 
 
 def spread_triple(X: np.ndarray) -> np.ndarray:
