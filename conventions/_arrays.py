@@ -12,6 +12,10 @@ import numpy as np
 
 __all__ = ["as_float_array", "finite_real", "positive", "pixel_count"]
 
+#: arrays up to this many elements are tested element-wise at once (cheaper than the sum's
+#: error-state context on small inputs); larger ones by their sum first
+_SMALL = 4096
+
 
 def as_float_array(x, name: str, trailing: tuple[int, ...]) -> np.ndarray:
     """Coerce to float64 and check the trailing shape and finiteness, naming ``name``.
@@ -33,17 +37,21 @@ def as_float_array(x, name: str, trailing: tuple[int, ...]) -> np.ndarray:
         what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(kind, str(given.dtype))
         raise TypeError(f"{name} must be an array of numbers, got {what} (dtype {given.dtype}): only real numbers are accepted")
     try:
-        a = np.asarray(given, dtype=np.float64)
+        a = given.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be an array of numbers, got {type(x).__name__}") from exc
     if a.ndim < len(trailing) or a.shape[a.ndim - len(trailing):] != trailing:
         want = "(..., " + ", ".join(str(t) for t in trailing) + ")"
         raise ValueError(f"{name} must have shape {want}, got shape {a.shape}")
-    # a sum of finite values is finite unless it overflows; only then (or for a NaN / inf) is
-    # the element-wise test needed (it allocates a mask: ~3x the time of the sum on large arrays)
-    with np.errstate(over="ignore", invalid="ignore"):
-        total = np.sum(a)
-    if not np.isfinite(total) and not np.all(np.isfinite(a)):
+    if a.size <= _SMALL:
+        finite = bool(np.isfinite(a).all())
+    else:
+        # a sum of finite values is finite unless it overflows; only then (or for a NaN / inf) is
+        # the element-wise test needed (it allocates a mask: ~3x the time of the sum on large arrays)
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = a.sum()
+        finite = bool(np.isfinite(total)) or bool(np.all(np.isfinite(a)))
+    if not finite:
         bad = np.argwhere(~np.isfinite(a))[0]
         raise ValueError(f"{name} contains a non-finite value {float(a[tuple(bad)])!r} at index {tuple(int(i) for i in bad)}")
     return a

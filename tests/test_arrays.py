@@ -31,3 +31,12 @@ def test_positions_of_strings_or_booleans_are_refused_by_the_public_api():
     with pytest.raises(TypeError, match="must be an array of numbers, got complex numbers"):
         Exterior((0.0, 0.0, 0.0), np.array([0.1j, 0.0, 0.0]))
     np.testing.assert_array_equal(Exterior(np.array([1, 2, 3], dtype=np.int32), (0.0, 0.0, 0.0)).position, [1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("n", [4, 5000])  # the element-wise path and the sum-first path
+def test_finite_values_whose_sum_overflows_pass_and_a_nan_is_named_at_any_size(n):
+    big = np.full((n, 3), 1e308)
+    assert as_float_array(big, "X", (3,)) is big  # float64 input is not copied
+    big[n - 1, 2] = np.nan
+    with pytest.raises(ValueError, match=rf"X contains a non-finite value nan at index \({n - 1}, 2\)"):
+        as_float_array(big, "X", (3,))
