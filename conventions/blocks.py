@@ -34,10 +34,13 @@ from typing import Any
 import numpy as np
 
 from . import rotations as _rot
-from .camera import Camera, Exterior, Interior, image_space, normalised_rays, project_observations
+from .camera import Camera, Exterior, Interior, project_observations
 from ._arrays import as_float_array
 
 __all__ = ["BlockOptions", "Block", "BlockTruth", "make_block", "KINDS", "PLACEMENTS"]
+
+# make_block and the geometry of the synthetic blocks live in conventions.synthetic (imported at
+# the end of this module, which it builds on)
 
 KINDS = ("aerial", "oblique", "close-range")
 PLACEMENTS = ("corners", "perimeter", "spread")
@@ -179,9 +182,9 @@ class BlockOptions:
             raise ValueError(f"min_views must be >= 2 (a tie point needs two rays), got {self.min_views!r}")
         if len(self.close_range_rolls_deg) < 1:
             raise ValueError("close_range_rolls_deg must hold at least one roll angle")
-        _sigma3(self.gcp_sigma, "gcp_sigma", allow_zero=True)
+        sigma3(self.gcp_sigma, "gcp_sigma", allow_zero=True)
         if self.camera_prior_sigma is not None:
-            _sigma3(self.camera_prior_sigma, "camera_prior_sigma", allow_zero=False)
+            sigma3(self.camera_prior_sigma, "camera_prior_sigma", allow_zero=False)
         off = np.asarray(self.utm_offset, dtype=np.float64)
         if off.shape != (3,) or not np.all(np.isfinite(off)):
             raise ValueError(f"utm_offset must be three finite numbers (E, N, h), got {self.utm_offset!r}")
@@ -196,7 +199,7 @@ class BlockOptions:
         return replace(self, **changes)
 
 
-def _sigma3(value, name: str, *, allow_zero: bool) -> np.ndarray:
+def sigma3(value, name: str, *, allow_zero: bool) -> np.ndarray:
     s = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)) if np.ndim(value) == 0 else np.asarray(value, dtype=np.float64)
     if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s < 0) or (not allow_zero and np.any(s == 0)):
         cond = ">= 0" if allow_zero else "> 0"
@@ -222,7 +225,7 @@ class BlockTruth:
     outlier: np.ndarray
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
+def readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.setflags(write=False)
     return a
@@ -293,7 +296,7 @@ class Block:
         X = as_float_array(self.X_world, "X_world", (3,))
         if X.ndim != 2:
             raise ValueError(f"X_world must have shape (P, 3), got {X.shape}")
-        object.__setattr__(self, "X_world", _readonly(X))
+        object.__setattr__(self, "X_world", readonly(X))
         C, P = len(cams), X.shape[0]
         ci = _index_array(self.cam_idx, "cam_idx", C)
         pi = _index_array(self.pt_idx, "pt_idx", P)
@@ -302,9 +305,9 @@ class Block:
         xy = as_float_array(self.xy_photo, "xy_photo", (2,))
         if xy.shape != (ci.size, 2):
             raise ValueError(f"xy_photo must have shape ({ci.size}, 2) (one row per observation), got {xy.shape}")
-        object.__setattr__(self, "cam_idx", _readonly(ci))
-        object.__setattr__(self, "pt_idx", _readonly(pi))
-        object.__setattr__(self, "xy_photo", _readonly(xy))
+        object.__setattr__(self, "cam_idx", readonly(ci))
+        object.__setattr__(self, "pt_idx", readonly(pi))
+        object.__setattr__(self, "xy_photo", readonly(xy))
         s = float(self.sigma_xy)
         if not np.isfinite(s) or s <= 0:
             raise ValueError(f"sigma_xy (std dev of an image coordinate, mm) must be > 0, got {self.sigma_xy!r}")
@@ -316,14 +319,14 @@ class Block:
                 raise ValueError(f"{xyz_name} must have one row per {idx_name} entry: {xyz.shape[0]} != {idx.size}")
             if np.unique(idx).size != idx.size:
                 raise ValueError(f"{idx_name} holds a point twice")
-            object.__setattr__(self, idx_name, _readonly(idx))
-            object.__setattr__(self, xyz_name, _readonly(xyz))
+            object.__setattr__(self, idx_name, readonly(idx))
+            object.__setattr__(self, xyz_name, readonly(xyz))
             if sig_name is not None:
                 sig = np.broadcast_to(np.asarray(getattr(self, sig_name), dtype=np.float64), (idx.size, 3)) \
                     if np.ndim(getattr(self, sig_name)) < 2 else as_float_array(getattr(self, sig_name), sig_name, (3,))
                 if sig.shape != (idx.size, 3) or not np.all(np.isfinite(sig)) or np.any(sig < 0):
                     raise ValueError(f"{sig_name} must be (G, 3) finite std devs >= 0 (0 = fixed), got shape {sig.shape}")
-                object.__setattr__(self, sig_name, _readonly(sig))
+                object.__setattr__(self, sig_name, readonly(sig))
         if np.intersect1d(self.gcp_idx, self.check_idx).size:
             raise ValueError("a point cannot be both a GCP and a check point")
         if (self.camera_prior_position is None) != (self.camera_prior_sigma is None):
@@ -335,8 +338,8 @@ class Block:
                 raise ValueError(f"camera_prior_position must have shape ({C}, 3), got {pp.shape}")
             if not np.all(np.isfinite(ps)) or np.any(ps <= 0):
                 raise ValueError("camera_prior_sigma must be finite and > 0 (m)")
-            object.__setattr__(self, "camera_prior_position", _readonly(pp))
-            object.__setattr__(self, "camera_prior_sigma", _readonly(ps))
+            object.__setattr__(self, "camera_prior_position", readonly(pp))
+            object.__setattr__(self, "camera_prior_sigma", readonly(ps))
         names = tuple(self.names) if self.names else tuple(f"img{i:05d}" for i in range(C))
         if len(names) != C:
             raise ValueError(f"names must have one entry per camera: {len(names)} != {C}")
@@ -398,7 +401,7 @@ class Block:
         """(K, 2) photo coordinates (mm) of the observations predicted from the current state,
         each through its camera's interior model (lens distortion included)."""
         X = self.X_world if X_world is None else as_float_array(X_world, "X_world", (3,))
-        return _project_cameras(self.cameras, self.positions(), self.R_world_from_cam(), X, self.cam_idx, self.pt_idx)
+        return project_cameras(self.cameras, self.positions(), self.R_world_from_cam(), X, self.cam_idx, self.pt_idx)
 
     def uv_pixel(self, convention: str = "opencv") -> np.ndarray:
         """(K, 2) the measured observations in pixels of ``convention`` ("opencv" or "colmap")."""
@@ -566,7 +569,7 @@ class Block:
 # kernels
 
 
-def _project_cameras(cameras, positions, R_world_from_cam, X_world, cam_idx, pt_idx) -> np.ndarray:
+def project_cameras(cameras, positions, R_world_from_cam, X_world, cam_idx, pt_idx) -> np.ndarray:
     """Observation lists through each camera's interior model, (K, 2) mm (one call per model)."""
     models = [c.interior.model for c in cameras]
     out = np.empty((len(cam_idx), 2))
@@ -579,287 +582,4 @@ def _project_cameras(cameras, positions, R_world_from_cam, X_world, cam_idx, pt_
     return out
 
 
-def _surface(rng: np.random.Generator, relief: float, extent: np.ndarray):
-    """A smooth seeded height function ``Z(X, Y)`` of peak-to-peak about ``relief`` around 0."""
-    lx, ly = np.maximum(extent, 1e-9)
-    k = rng.uniform(0.6, 1.6, (3, 2)) * 2.0 * np.pi / np.array([lx, ly]) * np.array([[1.0], [2.0], [3.5]])
-    ph = rng.uniform(0.0, 2.0 * np.pi, (3, 2))
-    amp = np.array([1.0, 0.35, 0.12])
-    norm = amp.sum()
-
-    def height(X, Y):
-        z = np.zeros(np.broadcast(X, Y).shape)
-        for i in range(3):
-            z = z + amp[i] * np.sin(k[i, 0] * X + ph[i, 0]) * np.cos(k[i, 1] * Y + ph[i, 1])
-        return 0.5 * relief * z / norm
-
-    return height
-
-
-def _look_at(C: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """R_world_from_cam (PG frame: the camera looks along its -z) of cameras at C looking at target."""
-    z = C - target
-    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
-    x = np.cross(up, z)
-    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
-    y = np.cross(z, x)
-    return np.stack([x, y, z], axis=-1)
-
-
-def _jitter(rng, n: int, sigma_deg: float) -> np.ndarray:
-    a = np.deg2rad(rng.normal(0.0, sigma_deg, (n, 3))) if sigma_deg > 0 else np.zeros((n, 3))
-    return _rot.rx(a[:, 0]) @ _rot.ry(a[:, 1]) @ _rot.rz(a[:, 2])
-
-
-def _footprint_candidates(interior: Interior, C, R, zmin, zmax):
-    """Centre and radius (XY) of the surface region a camera can see, or None if unbounded."""
-    hw = interior.width * interior.pixel_size / 2
-    hh = interior.height * interior.pixel_size / 2
-    corners = np.array([[-hw, -hh], [hw, -hh], [hw, hh], [-hw, hh], [0.0, 0.0]])
-    d_cam = np.concatenate([corners - [interior.x0, interior.y0], -np.full((5, 1), interior.f)], axis=1)
-    d = d_cam @ R.T
-    if np.any(d[:, 2] >= -1e-9):
-        return None
-    pts = []
-    for z in (zmin, zmax):
-        t = (z - C[2]) / d[:, 2]
-        pts.append(C[:2] + t[:, None] * d[:, :2])
-    pts = np.concatenate(pts)
-    centre = pts.mean(axis=0)
-    return centre, float(np.max(np.linalg.norm(pts - centre, axis=1)))
-
-
-def _layout(opt: BlockOptions, rng):
-    """Cameras (interiors, positions, R) and the point region of the chosen kind."""
-    ps = opt.pixel_size_mm
-    interior = Interior(opt.f_mm, opt.x0_mm, opt.y0_mm, ps, opt.width_px, opt.height_px)
-    sens_x, sens_y = opt.width_px * ps, opt.height_px * ps
-    if opt.kind in ("aerial", "oblique"):
-        H = opt.flying_height
-        fx, fy = sens_x * H / opt.f_mm, sens_y * H / opt.f_mm  # nadir ground footprint, m
-        base, spacing = (1 - opt.forward_overlap) * fx, (1 - opt.side_overlap) * fy
-        ns, ni = opt.n_strips, opt.images_per_strip
-        pos, Rs, names = [], [], []
-        for s in range(ns):
-            cols = range(ni) if s % 2 == 0 else range(ni - 1, -1, -1)
-            kappa = 0.0 if s % 2 == 0 else np.pi  # odd strips fly back along -X
-            for j in cols:
-                pos.append([j * base, s * spacing, H])
-                Rs.append(_rot.rz(kappa))
-                names.append(f"s{s:03d}_{j:04d}")
-        pos = np.array(pos) + rng.normal(0.0, opt.position_jitter, (len(pos), 3))
-        R_station = np.array(Rs) @ _jitter(rng, len(Rs), opt.attitude_jitter_deg)
-        area_lo = np.array([-fx / 2, -fy / 2])
-        area_hi = np.array([(ni - 1) * base + fx / 2, (ns - 1) * spacing + fy / 2])
-        density = opt.tie_points_per_image / (fx * fy)
-        if opt.kind == "aerial":
-            interiors = [interior] * len(pos)
-            return interiors, pos, R_station, names, area_lo, area_hi, density
-        t = np.deg2rad(opt.oblique_tilt_deg)
-        # tilts in the station frame (image x = flight direction): forward looks to +x, etc.
-        tilts = {"n": np.eye(3), "f": _rot.ry(-t), "b": _rot.ry(t), "l": _rot.rx(-t), "r": _rot.rx(t)}
-        obl = interior.with_(f=opt.oblique_f_mm) if opt.oblique_f_mm else interior
-        interiors, P2, R2, N2 = [], [], [], []
-        for i in range(len(pos)):
-            for tag, T in tilts.items():
-                interiors.append(interior if tag == "n" else obl)
-                P2.append(pos[i])
-                R2.append(R_station[i] @ T)
-                N2.append(f"{names[i]}_{tag}")
-        reach = H * np.tan(t + np.arctan(max(sens_x, sens_y) / 2 / min(opt.f_mm, obl.f)))
-        reach = min(reach, 4 * H)
-        return interiors, np.array(P2), np.array(R2), N2, area_lo - reach, area_hi + reach, density
-    # close range: facade in the XY plane, Z towards the cameras, Y up
-    W = opt.object_size
-    Hh = 2.0 * W / 3.0
-    D = opt.camera_distance
-    target = np.array([0.0, 0.0, 0.0])
-    a = np.deg2rad(np.linspace(-opt.convergence_deg, opt.convergence_deg, opt.n_stations))
-    heights = np.where(np.arange(opt.n_stations) % 2 == 0, -0.15, 0.15) * Hh
-    C0 = np.stack([D * np.sin(a), heights, D * np.cos(a)], axis=-1)
-    C0 = C0 + rng.normal(0.0, opt.position_jitter * 0.01, C0.shape)
-    R0 = _look_at(C0, target, np.array([0.0, 1.0, 0.0])) @ _jitter(rng, len(C0), opt.attitude_jitter_deg)
-    interiors, pos, Rs, names = [], [], [], []
-    for i in range(len(C0)):
-        for roll in opt.close_range_rolls_deg:
-            interiors.append(interior)
-            pos.append(C0[i])
-            Rs.append(R0[i] @ _rot.rz(np.deg2rad(roll)))
-            names.append(f"st{i:03d}_r{int(round(roll)):+04d}")
-    fx, fy = sens_x * D / opt.f_mm, sens_y * D / opt.f_mm
-    density = opt.tie_points_per_image / (fx * fy)
-    return interiors, np.array(pos), np.array(Rs), names, np.array([-W / 2, -Hh / 2]), np.array([W / 2, Hh / 2]), density
-
-
-def _place(candidates_xy: np.ndarray, n: int, placement: str, lo, hi, taken: np.ndarray) -> np.ndarray:
-    """Greedy choice of ``n`` candidate indices nearest to targets of ``placement``."""
-    if n == 0:
-        return np.zeros(0, dtype=np.intp)
-    inset = 0.05 * (hi - lo)
-    a, b = lo + inset, hi - inset
-    corners = np.array([[a[0], a[1]], [b[0], a[1]], [b[0], b[1]], [a[0], b[1]]])
-    if placement == "spread":
-        k = int(np.ceil(np.sqrt(n)))
-        gx, gy = np.meshgrid(np.linspace(a[0], b[0], k), np.linspace(a[1], b[1], k))
-        targets = np.stack([gx.ravel(), gy.ravel()], axis=-1)
-        targets = targets[np.round(np.linspace(0, len(targets) - 1, n)).astype(int)] if len(targets) > n else targets
-    else:
-        # points along the perimeter, starting at the corners for "corners"
-        per = 2 * ((b[0] - a[0]) + (b[1] - a[1]))
-        s = np.arange(n) / n * per
-        if placement == "corners":
-            m = min(n, 4)
-            extra = np.arange(n - m) / max(n - m, 1) * per + per / (2 * max(n - m, 1))
-            s = np.concatenate([np.array([0.0, b[0] - a[0], (b[0] - a[0]) + (b[1] - a[1]), 2 * (b[0] - a[0]) + (b[1] - a[1])])[:m], extra])
-        L = np.cumsum([0.0, b[0] - a[0], b[1] - a[1], b[0] - a[0], b[1] - a[1]])
-        targets = []
-        for si in s % per:
-            e = int(np.searchsorted(L, si, side="right") - 1)
-            e = min(e, 3)
-            u = (si - L[e]) / (L[e + 1] - L[e])
-            targets.append(corners[e] + u * (corners[(e + 1) % 4] - corners[e]))
-        targets = np.array(targets)
-    free = ~taken.copy()
-    out = []
-    for t in targets:
-        if not free.any():
-            raise ValueError(f"not enough candidate points to place {n} control/check points")
-        d = np.linalg.norm(candidates_xy - t, axis=1)
-        d[~free] = np.inf
-        i = int(np.argmin(d))
-        out.append(i)
-        free[i] = False
-    return np.array(out, dtype=np.intp)
-
-
-def make_block(options: BlockOptions | None = None, **overrides) -> Block:
-    """Generate the synthetic block of ``options`` (keyword overrides are applied on top).
-
-    Raises ValueError when the options give an image that sees fewer than 3 points (raise
-    ``tie_points_per_image``) or too few points for the requested control.
-    """
-    opt = options if options is not None else BlockOptions()
-    if not isinstance(opt, BlockOptions):
-        raise TypeError(f"options must be a BlockOptions, got {type(opt).__name__}")
-    if overrides:
-        opt = opt.with_(**overrides)
-    rng = np.random.default_rng(opt.seed)
-    interiors, pos, R, names, lo, hi, density = _layout(opt, rng)
-    C = len(pos)
-    height = _surface(rng, opt.terrain_relief, hi - lo)
-    n_pts = max(int(rng.poisson(density * np.prod(hi - lo))), 1)
-    XY = rng.uniform(lo, hi, (n_pts, 2))
-    X = np.concatenate([XY, height(XY[:, 0], XY[:, 1])[:, None]], axis=1)
-    cam_idx, pt_idx = _visible(opt, interiors, pos, R, X)
-    cam_idx, pt_idx, X = _intersecting(opt, pos, X, cam_idx, pt_idx)
-    per_cam = np.bincount(cam_idx, minlength=C)
-    if np.any(per_cam < 3):
-        bad = np.flatnonzero(per_cam < 3)
-        raise ValueError(
-            f"image(s) {[names[b] for b in bad[:5]]} see fewer than 3 tie points "
-            f"({per_cam[bad[:5]].tolist()}); raise tie_points_per_image or the overlaps"
-        )
-    X = X + np.asarray(opt.utm_offset, dtype=np.float64)
-    pos = pos + np.asarray(opt.utm_offset, dtype=np.float64)
-
-    rot = _rot.from_matrix(opt.system, R)
-    cams = tuple(Camera(interiors[i], Exterior(pos[i], rot[i], opt.system)) for i in range(C))
-    xy_true = _project_cameras(cams, pos, R, X, cam_idx, pt_idx)
-    xy, outlier = _observe(opt, rng, xy_true)
-    control = _control(opt, rng, X, pt_idx)
-
-    prior_pos = prior_sig = None
-    if opt.camera_prior_sigma is not None:
-        prior_sig = np.broadcast_to(_sigma3(opt.camera_prior_sigma, "camera_prior_sigma", allow_zero=False), (C, 3)).copy()
-        prior_pos = pos + rng.normal(0.0, 1.0, (C, 3)) * prior_sig
-
-    truth = BlockTruth(cameras=cams, X_world=_readonly(X), xy_photo=_readonly(xy_true), outlier=_readonly(outlier))
-    sigma = opt.sigma_xy_mm
-    return Block(
-        # a noise-free block keeps an a-priori sigma of 1 px (any positive weight would do)
-        cameras=cams, X_world=X, cam_idx=cam_idx, pt_idx=pt_idx, xy_photo=xy, sigma_xy=sigma if sigma > 0 else opt.pixel_size_mm,
-        **control, camera_prior_position=prior_pos, camera_prior_sigma=prior_sig, names=tuple(names), truth=truth,
-        options=opt,
-    )
-
-
-def _visible(opt: BlockOptions, interiors, pos, R_world_from_cam, X_world) -> tuple[np.ndarray, np.ndarray]:
-    """Observations ``(cam_idx, pt_idx)`` of the points in front of each camera, inside its
-    sensor less ``opt.border_px``: candidates by footprint (KD-tree on XY), then the sensor test."""
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(X_world[:, :2])
-    zmin, zmax = -opt.terrain_relief, opt.terrain_relief
-    cam_list, pt_list = [], []
-    for i, inn in enumerate(interiors):
-        fp = _footprint_candidates(inn, pos[i], R_world_from_cam[i], zmin, zmax)
-        cand = np.arange(len(X_world)) if fp is None else np.asarray(tree.query_ball_point(fp[0], fp[1] * 1.01), dtype=np.intp)
-        if cand.size == 0:
-            continue
-        Xc = image_space(pos[i], R_world_from_cam[i], X_world[cand])
-        ok = Xc[:, 2] < 0
-        # the sensor test of the points behind is masked by ``ok``; their rays are not used
-        xy = inn.model.project(normalised_rays(Xc, require_in_front=False), inn.params)
-        hw = inn.width * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
-        hh = inn.height * inn.pixel_size / 2 - opt.border_px * inn.pixel_size
-        with np.errstate(invalid="ignore"):
-            ok &= (np.abs(xy[:, 0]) <= hw) & (np.abs(xy[:, 1]) <= hh)
-        cam_list.append(np.full(int(ok.sum()), i, dtype=np.intp))
-        pt_list.append(cand[ok])
-    if not cam_list:
-        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-    return np.concatenate(cam_list), np.concatenate(pt_list)
-
-
-def _intersecting(opt: BlockOptions, pos, X_world, cam_idx, pt_idx):
-    """Keep the points seen ``opt.min_views`` times from at least two distinct stations.
-
-    Rays from one projection centre do not intersect: a point also needs two distinct stations
-    (the cameras of an oblique rig, or the rolled images of a close-range station, share one).
-    Returns the kept observations, renumbered, and the kept points.
-    """
-    C, n_pts = len(pos), len(X_world)
-    views = np.bincount(pt_idx, minlength=n_pts)
-    _, station = np.unique(pos, axis=0, return_inverse=True)
-    station = station.ravel()
-    pairs = np.unique(pt_idx.astype(np.int64) * C + station[cam_idx])
-    n_stations = np.bincount((pairs // C).astype(np.intp), minlength=n_pts)
-    keep_pt = (views >= opt.min_views) & (n_stations >= 2)
-    keep_obs = keep_pt[pt_idx]
-    new_id = np.cumsum(keep_pt) - 1
-    return cam_idx[keep_obs], new_id[pt_idx[keep_obs]], X_world[keep_pt]
-
-
-def _observe(opt: BlockOptions, rng: np.random.Generator, xy_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Measured photo coordinates: ``xy_true`` plus Gaussian noise and the options' gross errors."""
-    xy = xy_true + rng.normal(0.0, 1.0, xy_true.shape) * opt.sigma_xy_mm
-    n_obs = xy.shape[0]
-    outlier = np.zeros(n_obs, dtype=bool)
-    n_out = int(round(opt.gross_error_fraction * n_obs))
-    if n_out:
-        which = rng.choice(n_obs, n_out, replace=False)
-        ang = rng.uniform(0, 2 * np.pi, n_out)
-        size = opt.gross_error_size * (opt.pixel_size_mm if opt.noise_unit == "px" else 1.0)
-        xy[which] += size * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-        outlier[which] = True
-    return xy, outlier
-
-
-def _control(opt: BlockOptions, rng: np.random.Generator, X_world: np.ndarray, pt_idx: np.ndarray) -> dict:
-    """Ground control and check points placed among the well-observed points (Block fields)."""
-    views = np.bincount(pt_idx, minlength=X_world.shape[0])
-    cand = np.flatnonzero(views >= min(opt.gcp_min_views, views.max()))
-    if cand.size < opt.n_gcp + opt.n_check:
-        cand = np.arange(X_world.shape[0])
-    XYc = X_world[cand, :2] - np.asarray(opt.utm_offset[:2], dtype=np.float64)
-    vis_lo, vis_hi = XYc.min(axis=0), XYc.max(axis=0)
-    taken = np.zeros(cand.size, dtype=bool)
-    g_local = _place(XYc, opt.n_gcp, opt.gcp_placement, vis_lo, vis_hi, taken)
-    taken[g_local] = True
-    q_local = _place(XYc, opt.n_check, opt.check_placement, vis_lo, vis_hi, taken)
-    gcp_idx, check_idx = cand[g_local], cand[q_local]
-    gsig = _sigma3(opt.gcp_sigma, "gcp_sigma", allow_zero=True)
-    gcp_sig = np.broadcast_to(gsig, (gcp_idx.size, 3)).copy()
-    gcp_X = X_world[gcp_idx] + (rng.normal(0.0, 1.0, (gcp_idx.size, 3)) * gcp_sig if opt.gcp_noise else 0.0)
-    return dict(gcp_idx=gcp_idx, gcp_X_world=gcp_X, gcp_sigma=gcp_sig, check_idx=check_idx,
-                check_X_world=X_world[check_idx].copy())
+from .synthetic import make_block  # noqa: E402  (synthetic builds on the classes above)

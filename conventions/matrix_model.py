@@ -49,10 +49,10 @@ def _K(f):
 
 def _I_minus_Xs(position):
     position = np.asarray(position, dtype=np.float64)
-    P = np.zeros(position.shape[:-1] + (3, 4))
-    P[..., :, :3] = np.eye(3)
-    P[..., :, 3] = -position
-    return P
+    I_Xs = np.zeros(position.shape[:-1] + (3, 4))
+    I_Xs[..., :, :3] = np.eye(3)
+    I_Xs[..., :, 3] = -position
+    return I_Xs
 
 
 def projection_matrix(f, position, R) -> np.ndarray:
@@ -133,15 +133,15 @@ def _centred_blocks(M, dM):
     relative error ~ eps |Xs| / distance, 2e-11 for UTM coordinates at 40 m) while still being
     built from the paper's M and dM/dparams.
     """
-    C, P = dM.shape[0], dM.shape[-1]
-    return M[..., :3], dM.reshape(C, 3, 4, P)[:, :, :3, 3:]
+    n_cams, n_par = dM.shape[0], dM.shape[-1]
+    return M[..., :3], dM.reshape(n_cams, 3, 4, n_par)[:, :, :3, 3:]
 
 
 def _observation_blocks_numpy(M, dM, positions, X, cam_idx, pt_idx):
     """Reference (pure NumPy) evaluation of eq 9 x eqs 10-13 and eq 14 per observation.
 
-    M ``(C, 3, 4)``, dM ``(C, 12, P)``, positions ``(C, 3)``, X ``(P_pts, 3)``; returns reduced
-    xy ``(K, 2)``, A ``(K, 2, P)``, B ``(K, 2, 3)``. Raises :class:`BehindCameraError` where
+    M ``(C, 3, 4)``, dM ``(C, 12, 3 + p)``, positions ``(C, 3)``, X ``(n_points, 3)``; returns
+    reduced xy ``(N, 2)``, A ``(N, 2, 3 + p)``, B ``(N, 2, 3)`` for the N observations. Raises :class:`BehindCameraError` where
     lambda >= 0. Uses the block structure of eq 9: ``A_x = (D_0 - x D_2) / lambda`` with
     ``D_r = sum_j dM[4 r + j, :] Xh_j``, evaluated centred (see :func:`_centred_blocks`); the
     position columns are then ``-B`` (eq 10: dM/dXs_k = -K R^T e_k in the 4th column).
@@ -191,11 +191,11 @@ def _empty_aligned(shape) -> np.ndarray:
     return raw[start:start + n].reshape(shape)
 
 
-def _check_out(out, K, P):
-    """Validate preallocated outputs ``(xy (K, 2), A (K, 2, P), B (K, 2, 3))``."""
+def _check_out(out, n_obs, n_par):
+    """Validate preallocated outputs ``(xy (N, 2), A (N, 2, 3 + p), B (N, 2, 3))``."""
     if not isinstance(out, tuple) or len(out) != 3:
         raise TypeError("out must be a tuple (xy, A, B) of preallocated float64 arrays")
-    for name, a, shape in zip(("xy", "A", "B"), out, ((K, 2), (K, 2, P), (K, 2, 3))):
+    for name, a, shape in zip(("xy", "A", "B"), out, ((n_obs, 2), (n_obs, 2, n_par), (n_obs, 2, 3))):
         if not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != shape or not a.flags.c_contiguous:
             got = f"{a.dtype} {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
             raise ValueError(f"out {name} must be a C-contiguous float64 array of shape {shape}, got {got}")
@@ -232,9 +232,9 @@ def jacobians_batch(
     positions : ``(C, 3)`` projection centres. rotations : ``(C, p)`` parameters of ``system``
         (a registry name, or a :class:`~conventions.rotations.RotationSystem` such as
         ``rotations.right_perturbation(R0)``).
-    X_world : ``(P, 3)`` object points.
-    cam_idx, pt_idx : ``(K,)`` integer indices of each observation (camera, point). When both are
-        None, observation k is camera k seeing point k (``C == P == K``).
+    X_world : ``(n_points, 3)`` object points.
+    cam_idx, pt_idx : ``(N,)`` integer indices of each observation (camera, point). When both are
+        None, observation k is camera k seeing point k (``C == n_points == N``).
     out : optional ``(xy, A, B)`` preallocated C-contiguous float64 arrays of the shapes below
         (a solver's buffers, reused between iterations); they are filled and returned. The
         arrays an earlier call returned are the fastest choice: they start on a 64-byte cache
@@ -244,10 +244,10 @@ def jacobians_batch(
 
     Returns
     -------
-    xy : ``(K, 2)`` photo coordinates, mm.
-    A : ``(K, 2, 3 + p)`` d(x, y)/d(Xs, Ys, Zs, rotation params).
-    B : ``(K, 2, 3)`` d(x, y)/d(X, Y, Z).
-    Ci : ``(K, 2, 3)`` d(x, y)/d(f, x0, y0), only when ``with_interior``.
+    xy : ``(N, 2)`` photo coordinates, mm.
+    A : ``(N, 2, 3 + p)`` d(x, y)/d(Xs, Ys, Zs, rotation params).
+    B : ``(N, 2, 3)`` d(x, y)/d(X, Y, Z).
+    Ci : ``(N, 2, 3)`` d(x, y)/d(f, x0, y0), only when ``with_interior``.
 
     ``backend="numpy"`` evaluates the same observation blocks with the pure NumPy reference
     :func:`_observation_blocks_numpy` (no compiled code), for a solver's reference path.
@@ -262,6 +262,27 @@ def jacobians_batch(
     """
     if backend not in ("numba", "numpy"):
         raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+    sys_, f, pos, rot, X, x0, y0, cam_idx, pt_idx = _checked_batch(
+        f, positions, rotations, system, X_world, cam_idx, pt_idx, x0, y0, check_ranges=backend == "numpy")
+    R = sys_.matrix(rot)
+    M = projection_matrix(f, pos, R)  # (C, 3, 4)
+    dM = dM_dparams(f, pos, R, sys_.d_matrix(rot))  # (C, 12, 3 + p)
+    if backend == "numba":
+        xy, A, B = _kernel_blocks(M, dM, sys_.n_params, pos, x0, y0, X, cam_idx, pt_idx, out)
+    else:
+        xy, A, B = _reference_blocks(M, dM, pos, x0, y0, X, cam_idx, pt_idx, out)
+    if with_interior:
+        xy_red = xy - np.stack([x0[cam_idx], y0[cam_idx]], axis=-1)
+        return xy, A, B, dxy_dinterior(xy_red, f[cam_idx])
+    return xy, A, B
+
+
+def _checked_batch(f, positions, rotations, system, X_world, cam_idx, pt_idx, x0, y0, *, check_ranges: bool):
+    """The inputs of :func:`jacobians_batch` as float64 / integer arrays, each checked once.
+
+    ``check_ranges=False`` leaves the index ranges to the fused kernel, which checks them in the
+    pass that reads them (no separate min / max reductions over a million indices).
+    """
     sys_ = _rot.get(system)
     pos = as_float_array(positions, "positions", (3,))
     rot = as_float_array(rotations, f"rotations ({sys_.name})", (sys_.n_params,))
@@ -270,14 +291,14 @@ def jacobians_batch(
         raise ValueError(f"positions (C, 3) and rotations (C, p) must agree, got {pos.shape} and {rot.shape}")
     if X.ndim != 2:
         raise ValueError(f"X_world must have shape (P, 3), got {X.shape}")
-    C = pos.shape[0]
-    f = np.broadcast_to(as_float_array(np.asarray(f, dtype=np.float64)[..., None], "f", (1,))[..., 0], (C,))
+    n_cams = pos.shape[0]
+    f = np.broadcast_to(as_float_array(np.asarray(f, dtype=np.float64)[..., None], "f", (1,))[..., 0], (n_cams,))
     if np.any(f <= 0):
         raise ValueError(f"principal distance f must be > 0, got {f[f <= 0][:3].tolist()}")
     if cam_idx is None and pt_idx is None:
-        if X.shape[0] != C:
-            raise ValueError(f"without indices, one point per camera is expected: {C} cameras, {X.shape[0]} points")
-        cam_idx = pt_idx = np.arange(C)
+        if X.shape[0] != n_cams:
+            raise ValueError(f"without indices, one point per camera is expected: {n_cams} cameras, {X.shape[0]} points")
+        cam_idx = pt_idx = np.arange(n_cams)
     elif cam_idx is None or pt_idx is None:
         raise ValueError("cam_idx and pt_idx must be given together")
     cam_idx = np.asarray(cam_idx)
@@ -285,45 +306,46 @@ def jacobians_batch(
     for name, idx in (("cam_idx", cam_idx), ("pt_idx", pt_idx)):
         if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
             raise TypeError(f"{name} must be a 1-D integer array, got dtype {idx.dtype} shape {idx.shape}")
-    if backend == "numpy":  # the fused kernel checks the index ranges in its own pass
-        _check_index_ranges(cam_idx, pt_idx, C, X.shape[0])
+    if check_ranges:
+        _check_index_ranges(cam_idx, pt_idx, n_cams, X.shape[0])
     if cam_idx.shape != pt_idx.shape:
         raise ValueError(f"cam_idx {cam_idx.shape} and pt_idx {pt_idx.shape} must have the same shape")
-    x0 = np.ascontiguousarray(np.broadcast_to(as_float_array(x0, "x0", ()), (C,)))
-    y0 = np.ascontiguousarray(np.broadcast_to(as_float_array(y0, "y0", ()), (C,)))
+    x0 = np.ascontiguousarray(np.broadcast_to(as_float_array(x0, "x0", ()), (n_cams,)))
+    y0 = np.ascontiguousarray(np.broadcast_to(as_float_array(y0, "y0", ()), (n_cams,)))
+    return sys_, f, pos, rot, X, x0, y0, cam_idx, pt_idx
 
-    R = sys_.matrix(rot)
-    dR = sys_.d_matrix(rot)
-    M = projection_matrix(f, pos, R)  # (C, 3, 4)
-    dM = dM_dparams(f, pos, R, dR)  # (C, 12, 3 + p)
-    K, P = cam_idx.shape[0], dM.shape[-1]
-    if backend == "numba":
-        xy, A, B = _check_out(out, K, P) if out is not None else (
-            _empty_aligned((K, 2)), _empty_aligned((K, 2, P)), _empty_aligned((K, 2, 3)))
-        args = (_camera_table(M, dM, pos, x0, y0), sys_.n_params, np.ascontiguousarray(X),
-                cam_idx.astype(np.intp, copy=False), pt_idx.astype(np.intp, copy=False),
-                xy, A.reshape(K, 2 * P), B.reshape(K, 6))
-        from .kernels import jacobian as _kernel  # numba loads on the first compiled call
 
-        parallel = K >= PARALLEL_MIN_OBSERVATIONS
-        bad, bad_index = _kernel.observation_blocks(*args, parallel=parallel, stream=parallel and out is not None)
-        if np.any(bad_index >= 0):  # the outputs are incomplete; name the bad indices
-            _check_index_ranges(cam_idx, pt_idx, C, X.shape[0])
-        bad = int(bad[bad >= 0].min()) if np.any(bad >= 0) else -1
-        if bad >= 0:  # the reference path names the offending observations
-            _homogeneous_projection(M[cam_idx], X[pt_idx])
-            raise BehindCameraError(f"observation {bad} has lambda = Zbar >= 0")  # pragma: no cover
-        xy_red = xy - np.stack([x0[cam_idx], y0[cam_idx]], axis=-1) if with_interior else None
-    else:
-        xy_red, A, B = _observation_blocks_numpy(M, dM, pos, X, cam_idx, pt_idx)
-        xy = xy_red + np.stack([x0[cam_idx], y0[cam_idx]], axis=-1)
-        if out is not None:
-            for dst, src in zip(_check_out(out, K, P), (xy, A, B)):
-                dst[...] = src
-            xy, A, B = out
-    if with_interior:
-        return xy, A, B, dxy_dinterior(xy_red, f[cam_idx])
+def _kernel_blocks(M, dM, n_rot, pos, x0, y0, X, cam_idx, pt_idx, out):
+    """``(xy, A, B)`` from the fused kernel (:mod:`conventions.kernels.jacobian`), into ``out``
+    or into cache-line aligned arrays; errors named as the reference path names them."""
+    n_obs, n_par = cam_idx.shape[0], dM.shape[-1]
+    xy, A, B = _check_out(out, n_obs, n_par) if out is not None else (
+        _empty_aligned((n_obs, 2)), _empty_aligned((n_obs, 2, n_par)), _empty_aligned((n_obs, 2, 3)))
+    args = (_camera_table(M, dM, pos, x0, y0), n_rot, np.ascontiguousarray(X),
+            cam_idx.astype(np.intp, copy=False), pt_idx.astype(np.intp, copy=False),
+            xy, A.reshape(n_obs, 2 * n_par), B.reshape(n_obs, 6))
+    from .kernels import jacobian as _kernel  # numba loads on the first compiled call
+
+    parallel = n_obs >= PARALLEL_MIN_OBSERVATIONS
+    bad, bad_index = _kernel.observation_blocks(*args, parallel=parallel, stream=parallel and out is not None)
+    if np.any(bad_index >= 0):  # the outputs are incomplete; name the bad indices
+        _check_index_ranges(cam_idx, pt_idx, M.shape[0], X.shape[0])
+    bad = int(bad[bad >= 0].min()) if np.any(bad >= 0) else -1
+    if bad >= 0:  # the reference path names the offending observations
+        _homogeneous_projection(M[cam_idx], X[pt_idx])
+        raise BehindCameraError(f"observation {bad} has lambda = Zbar >= 0")  # pragma: no cover
     return xy, A, B
+
+
+def _reference_blocks(M, dM, pos, x0, y0, X, cam_idx, pt_idx, out):
+    """``(xy, A, B)`` from the NumPy reference :func:`_observation_blocks_numpy`, copied into ``out``."""
+    xy_red, A, B = _observation_blocks_numpy(M, dM, pos, X, cam_idx, pt_idx)
+    xy = xy_red + np.stack([x0[cam_idx], y0[cam_idx]], axis=-1)
+    if out is None:
+        return xy, A, B
+    for dst, src in zip(_check_out(out, cam_idx.shape[0], dM.shape[-1]), (xy, A, B)):
+        dst[...] = src
+    return out
 
 
 def jacobians(camera: Camera, X_world, *, with_interior: bool = False):
