@@ -51,8 +51,9 @@ def adjust(
     loss : ``"trivial"``, ``"huber"``, ``"cauchy"`` or ``"soft_l1"``, on ``s = |v|^2 / sigma^2`` of
         each image point; ``loss_scale`` is the knee in units of sigma.
     max_iterations, ftol (relative cost decrease), xtol (relative step size), step_tol (largest
-        step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``; the
-        iteratively re-weighted robust losses converge linearly and stop on this one): stopping rules.
+        step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``): stopping
+        rules. A robust loss also stops once the re-weighting has settled: relative cost decrease
+        below ``solver.IRLS_FTOL`` and every camera step below ``solver.IRLS_STEP_TOL`` std devs.
     initial_lambda : the starting Levenberg-Marquardt damping (a factor of the diagonal).
     covariance : compute ``exterior_std`` (diagonal blocks of ``S^-1``; costs one multi-RHS solve).
     on_divergence : ``"raise"`` an :class:`AdjustmentError`, or ``"return"`` the result with

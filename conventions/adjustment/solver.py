@@ -6,6 +6,12 @@ weights ``rho'(s)`` of the current residuals. Stopping rules: relative cost decr
 relative step (``xtol``), largest step in units of the a-priori conditional std devs
 ``1 / sqrt(N_ii)`` (``step_tol``), ``max_iterations``; divergence: a Gauss-Newton cost growing
 three iterations running, a Gauss-Newton step putting points behind cameras, damping exhausted.
+
+A robust loss adds the re-weighting's own rule (``IRLS_FTOL``, ``IRLS_STEP_TOL``): re-weighted
+least squares converges linearly, and a Huber or soft-L1 cost is flat along a valley wherever a
+gross error sits on a point with little redundancy (a tie point on two rays whose one ray is the
+outlier: any split of the y-parallax between the two rays in the loss's linear zone costs the same),
+so the strict ``ftol`` / ``step_tol`` are never met there although the estimate no longer changes.
 """
 
 from __future__ import annotations
@@ -23,6 +29,17 @@ from .problem import AdjustmentProblem, Evaluation, State
 #: bundle problem is nearly linear near its solution and 0.1 reaches it in 7 instead of 11
 #: iterations on the 400-image bench block, with the same final cost.
 LM_MIN_DECREASE = 0.1
+
+#: Re-weighting stopping rule of the robust losses: the relative decrease of the re-weighted cost
+#: at most this (Ceres' default ``function_tolerance``) ...
+IRLS_FTOL = 1e-6
+
+#: ... and every camera unknown's step at most this many of its a-priori conditional std devs
+#: ``1 / sqrt(N_ii)``, the step solved with the weights frozen at the current residuals (so the
+#: iterate is a fixed point of the re-weighting to that tolerance). Tie points are left out: on the
+#: flat valley of a robust cost (see the module docstring) they are not determined by it, and the
+#: cost rule bounds their joint step: 0.5 h^T N h is the cost decrease of a Gauss-Newton step.
+IRLS_STEP_TOL = 0.01
 
 #: damping above which LM gives up: the step is then ~1e-16 of the diagonally scaled gradient
 #: step, below the rounding of the unknowns
@@ -82,7 +99,7 @@ def solve(problem: AdjustmentProblem, t_start: float) -> Solution:
         trial_eval = problem.evaluate(trial) if np.all(trial.f > 0) else None
         new_cost = trial_eval.cost if trial_eval is not None else np.inf
         actual = evaluation.cost - new_cost
-        step_sig, step_rel = _step_sizes(state, d_cameras, d_points, linear)
+        step_sig, step_rel, step_cam = _step_sizes(state, d_cameras, d_points, linear)
         accepted = np.isfinite(new_cost) and (actual >= 0 or opts.method == "gn")
         history.append(dict(iteration=it, cost=float(new_cost), lambda_=lam, accepted=bool(accepted),
                             step_sigma=step_sig, max_dpos=float(np.abs(d_cameras[:, :3]).max()),
@@ -94,7 +111,8 @@ def solve(problem: AdjustmentProblem, t_start: float) -> Solution:
                 gain = actual / pred if pred > 0 else 0.0
                 lam, nu = max(lam * max(LM_MIN_DECREASE, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-15), 2.0
             state, evaluation, linear = problem.recentred(trial), trial_eval, None
-            status = _status_after_accepted(opts, history, actual, evaluation.cost, rel_dec, step_rel, step_sig)
+            status = _status_after_accepted(opts, history, actual, evaluation.cost, rel_dec,
+                                            (step_rel, step_sig, step_cam))
         else:
             status = _status_after_rejected(opts, trial_eval, new_cost, actual, evaluation.cost, step_rel)
             if not status:
@@ -141,20 +159,22 @@ def _predicted_decrease(linear: _LinearSystem, d_cameras, d_points, lam: float) 
                   np.sum(d_points * (eq.b_pt + (lam * np.maximum(linear.V_diag, 1e-12) * d_points))))
 
 
-def _step_sizes(state: State, d_cameras, d_points, linear: _LinearSystem) -> tuple[float, float]:
-    """(largest step in a-priori std devs ``1 / sqrt(N_ii)``, largest relative step): positions and
-    points relative to their largest coordinate (at least 1 m), angles in radians."""
-    step_sig = max(float(np.max(np.abs(d_cameras) * np.sqrt(np.maximum(linear.U_diag, 0.0)))),
-                   float(np.max(np.abs(d_points) * np.sqrt(np.maximum(linear.V_diag, 0.0)))))
+def _step_sizes(state: State, d_cameras, d_points, linear: _LinearSystem) -> tuple[float, float, float]:
+    """(largest step in a-priori std devs ``1 / sqrt(N_ii)``, largest relative step, largest step of
+    a camera unknown in its a-priori std devs): positions and points relative to their largest
+    coordinate (at least 1 m), angles in radians."""
+    step_cam = float(np.max(np.abs(d_cameras) * np.sqrt(np.maximum(linear.U_diag, 0.0))))
+    step_sig = max(step_cam, float(np.max(np.abs(d_points) * np.sqrt(np.maximum(linear.V_diag, 0.0)))))
     n_cameras = d_cameras.shape[0]
     step_rel = max(np.abs(d_cameras[:, :3]).max() / max(np.abs(state.positions).max(), 1.0) if n_cameras else 0.0,
                    np.abs(d_cameras[:, 3:6]).max(), np.abs(d_points).max() / max(np.abs(state.X_world).max(), 1.0))
-    return step_sig, step_rel
+    return step_sig, step_rel, step_cam
 
 
-def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_dec: float, step_rel: float,
-                           step_sig: float) -> str:
-    """Why to stop after an accepted step (``cost``: the new cost), or "" to go on."""
+def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_dec: float, steps: tuple) -> str:
+    """Why to stop after an accepted step (``cost``: the new cost; ``steps``: the relative step, the
+    largest step in std devs and the largest camera step in std devs), or "" to go on."""
+    step_rel, step_sig, step_cam = steps
     if opts.method == "gn" and actual < -1e-6 * abs(cost):
         # Gauss-Newton without damping: a growing cost three times running is divergence
         if len(history) >= 4 and all(history[-j]["cost"] > history[-j - 1]["cost"] for j in (1, 2, 3)):
@@ -165,6 +185,9 @@ def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_
         return "converged: relative step below xtol"
     if step_sig <= opts.step_tol:
         return "converged: step below step_tol standard deviations"
+    if opts.loss != "trivial" and 0.0 <= rel_dec <= IRLS_FTOL and step_cam <= IRLS_STEP_TOL:
+        return (f"converged: re-weighting settled (relative cost decrease below {IRLS_FTOL:g}, camera steps "
+                f"below {IRLS_STEP_TOL:g} std dev)")
     return ""
 
 
