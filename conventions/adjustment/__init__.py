@@ -23,13 +23,15 @@ Modules, in the order a call runs through them: ``options`` (:class:`AdjustOptio
 validated in one place), ``problem`` (the block as unknowns, observations, pseudo-observations,
 fixed unknowns and sparsity, built once), ``normal_equations`` (the NumPy and numba backends, one
 signature), ``solver`` (the LM / GN loop and its stopping rules), ``results``
-(:class:`AdjustmentResult`, covariance, residual statistics, check points); ``driver`` holds
+(:class:`AdjustmentResult`, covariance, residual statistics, check points), ``reliability`` (the
+variance-factor test, Baarda's data snooping, gross errors at the approximations); ``driver`` holds
 :func:`adjust`. The compiled loops live in :mod:`conventions.kernels.adjustment`.
 """
 
 from .driver import adjust
 from .losses import LOSSES
 from .options import INTERIOR_PARAMS, AdjustOptions
-from .results import AdjustmentError, AdjustmentResult
+from .results import AdjustmentError, AdjustmentResult, AdjustmentWarning
 
-__all__ = ["adjust", "AdjustOptions", "AdjustmentResult", "AdjustmentError", "LOSSES", "INTERIOR_PARAMS"]
+__all__ = ["adjust", "AdjustOptions", "AdjustmentResult", "AdjustmentError", "AdjustmentWarning", "LOSSES",
+           "INTERIOR_PARAMS"]

@@ -63,13 +63,21 @@ def adjust(
     options : an :class:`~conventions.adjustment.AdjustOptions` holding all of the above, instead
         of the keywords (which must then be left at their defaults).
 
+    A converged result is tested (:mod:`conventions.adjustment.reliability`): the chi-square test of
+    the variance factor, and Baarda's data snooping, which names suspected gross errors in
+    ``result.outliers`` (``result.w_test``, ``result.redundancy`` per image coordinate); what the
+    tests reject is in ``result.warnings`` and issued as an
+    :class:`~conventions.adjustment.AdjustmentWarning`.
+
     Raises
     ------
     ValueError : an image sees fewer than 3 points, a tie point is seen once, the block has no
         datum (no GCPs, priors or fixed cameras), bad options.
     TypeError : ``block`` is not a Block; ``options`` given together with other keywords.
     AdjustmentError : the iterations diverged (cost growing or non-finite, points behind cameras,
-        damping exhausted) and ``on_divergence="raise"``.
+        damping exhausted, or stopped unconverged where the normal equations are singular) and
+        ``on_divergence="raise"``; the status names an observation that was a gross error at the
+        approximations.
     """
     keywords = {name: value for name, value in locals().items() if name not in ("block", "options")}
     t_start = time.perf_counter()

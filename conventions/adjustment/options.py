@@ -120,6 +120,8 @@ def _interior(names) -> tuple:
 
 def _camera_indices(indices) -> tuple:
     """Sorted distinct camera indices as Python ints (their range is checked against the block)."""
+    if isinstance(indices, (str, bytes)) or not np.iterable(indices):
+        raise TypeError(f"fixed_cameras must be a sequence of integer camera indices, got {indices!r}")
     indices = list(indices)
     bad = [i for i in indices if isinstance(i, (bool, np.bool_)) or not isinstance(i, (numbers.Integral, np.integer))]
     if bad:

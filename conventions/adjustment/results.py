@@ -1,12 +1,15 @@
 """What an adjustment returns: the adjusted block, sigma0, std devs, residual statistics, check points.
 
 The std devs are ``sigma0 * sqrt(diag Q)`` with ``Q_cc = S^-1`` the exterior block of the inverse
-of the undamped normal equations, linearised at the solution (through the options' backend).
+of the undamped normal equations, linearised at the solution (through the options' backend). The
+same solves give the blocks of ``S^-1`` that the residual cofactors of data snooping need
+(:mod:`conventions.adjustment.reliability`).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -16,6 +19,7 @@ from ..blocks import Block
 from ..camera import Camera, Exterior
 from .normal_equations import PIVOT_RATIO_MIN, factorise, inverse_3x3, normal_equations, reduced_system, weak_unknowns
 from .problem import AdjustmentProblem, Evaluation, State
+from .reliability import Reliability, gross_error_at_start, reliability, residual_cofactors
 from .solver import Solution
 
 #: unit columns per multi-right-hand-side solve of the covariance (bounds the dense block's memory)
@@ -28,6 +32,10 @@ class AdjustmentError(RuntimeError):
     def __init__(self, message: str, result: "AdjustmentResult | None" = None):
         super().__init__(message)
         self.result = result
+
+
+class AdjustmentWarning(UserWarning):
+    """The adjustment finished but its statistics point at a problem (``result.warnings``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +60,15 @@ class AdjustmentResult:
         prior residuals (m).
     history : one dict per iteration: cost, lambda, accepted, max position / angle step, time.
     converged, status, iterations, wall_s.
+    warnings : messages (also issued as :class:`AdjustmentWarning`): the chi-square test of the
+        variance factor rejecting sigma0, observations named by data snooping, a gross error at the
+        approximations when the iterations failed.
+    outliers : the observations data snooping names, largest ``|w|`` first, one dict each:
+        observation (index into the block's observations), image (name), camera, point (indices),
+        w (Baarda's ``|w|``, the larger of x and y), rays (the point's track length), residual_px.
+    w_test : (K, 2) Baarda's ``w`` of every image coordinate, redundancy : (K, 2) its redundancy
+        number ``r = q_vv p``; None when ``covariance=False`` (then ``outliers`` come from the
+        normalised residuals, which never exceed ``|w|``).
     """
 
     block: Block
@@ -70,6 +87,10 @@ class AdjustmentResult:
     iterations: int
     wall_s: float
     options: dict = field(default_factory=dict)
+    warnings: tuple = ()
+    outliers: tuple = ()
+    w_test: np.ndarray | None = None
+    redundancy: np.ndarray | None = None
 
 
 def adjustment_result(problem: AdjustmentProblem, solution: Solution, t_start: float) -> AdjustmentResult:
@@ -77,29 +98,49 @@ def adjustment_result(problem: AdjustmentProblem, solution: Solution, t_start: f
     options say ``on_divergence="return"``."""
     opts, state, evaluation = problem.options, solution.state, solution.evaluation
     sigma0 = float(np.sqrt(2.0 * evaluation.cost / problem.dof))
-    ext_std = int_std = None
-    if opts.covariance and not solution.status.startswith("diverged"):
-        std = sigma0 * np.sqrt(np.maximum(covariance_diagonal(problem, state, evaluation), 0.0))
-        std[problem.fixed_camera] = np.nan
-        ext_std = std[:, :6]
-        int_std = std[:, 6:] if problem.interior else None
+    status = solution.status
+    start_gross = None if solution.converged else gross_error_at_start(problem)
+    if start_gross and status.startswith("diverged"):
+        status = f"{status}; {start_gross}"
+    ext_std = int_std = q_vv = None
+    if opts.covariance and not status.startswith("diverged"):
+        try:
+            cov = covariance(problem, state, evaluation)
+        except ValueError as exc:
+            if solution.converged:
+                raise
+            # the datum was checked up front: a singular state the iterations stopped at is divergence
+            where = (f"the orientation of image(s) {exc.images} is not determined" if isinstance(exc, _WeakImages)
+                     else "the normal equations are singular")
+            status = (f"diverged: the iterations did not converge ({status}) and stopped where {where}"
+                      + (f"; {start_gross}" if start_gross else ""))
+        else:
+            std = sigma0 * np.sqrt(np.maximum(cov.diag, 0.0))
+            std[problem.fixed_camera] = np.nan
+            ext_std, q_vv = std[:, :6], cov.q_vv
+            int_std = std[:, 6:] if problem.interior else None
+    checks = reliability(problem, evaluation, sigma0, q_vv) if status.startswith("converged") else \
+        Reliability(None, None, (), (start_gross,) if start_gross else ())
     result = AdjustmentResult(
         block=adjusted_block(problem, state), sigma0=sigma0, cost=float(evaluation.cost),
         image_cost_px=_image_cost_px(problem, evaluation), dof=int(problem.dof), exterior_std=ext_std,
         interior_std=int_std, parameter_names=problem.parameter_names,
         check_rmse=check_point_rmse(problem.block, state.X_world),
         residuals=residual_statistics(problem, state, evaluation, sigma0), history=solution.history,
-        converged=solution.converged, status=solution.status, iterations=solution.iterations,
+        converged=status.startswith("converged"), status=status, iterations=solution.iterations,
         wall_s=time.perf_counter() - t_start,
         options=dict(gcp=opts.gcp, camera_priors=problem.priors is not None, interior=problem.interior,
                      fixed_cameras=list(opts.fixed_cameras), parametrisation=opts.parametrisation,
                      method=opts.method, loss=opts.loss, loss_scale=opts.loss_scale),
+        warnings=checks.warnings, outliers=checks.outliers, w_test=checks.w_test, redundancy=checks.redundancy,
     )
-    if solution.status.startswith("diverged") and opts.on_divergence == "raise":
+    if status.startswith("diverged") and opts.on_divergence == "raise":
         raise AdjustmentError(
-            f"bundle adjustment {solution.status} after {solution.iterations} iteration(s); cost "
+            f"bundle adjustment {status} after {solution.iterations} iteration(s); cost "
             f"{solution.history[0]['cost']:.6g} -> {evaluation.cost:.6g}; pass on_divergence='return' to inspect "
             "the state", result)
+    for message in checks.warnings:
+        warnings.warn(message, AdjustmentWarning, stacklevel=3)
     return result
 
 
@@ -119,21 +160,40 @@ def adjusted_block(problem: AdjustmentProblem, state: State) -> Block:
     return replace(block, cameras=cams, X_world=state.X_world)
 
 
+@dataclass(frozen=True, eq=False)
+class Covariance:
+    """diag (C, nc): the diagonal of ``S^-1``; q_vv (K, 2): the diagonal of the residual
+    cofactors ``Q_vv`` of the image coordinates, mm^2 (both for sigma0 = 1)."""
+
+    diag: np.ndarray
+    q_vv: np.ndarray
+
+
 def covariance_diagonal(problem: AdjustmentProblem, state: State, evaluation: Evaluation) -> np.ndarray:
     """(C, nc) diagonal of ``S^-1`` = the exterior block of ``N^-1``, undamped, at ``state``.
 
     Raises ``ValueError`` naming the images whose unknowns S does not determine (a datum defect
     of part of the block).
     """
-    equations = normal_equations(problem, problem.linearise(state, evaluation))
+    return covariance(problem, state, evaluation).diag
+
+
+def covariance(problem: AdjustmentProblem, state: State, evaluation: Evaluation) -> Covariance:
+    """:func:`covariance_diagonal` and the residual cofactors, from one set of solves with S: the
+    unit columns of a chunk of cameras give those columns of ``S^-1``, from which the blocks on the
+    pattern of S are kept."""
+    lin = problem.linearise(state, evaluation)
+    equations = normal_equations(problem, lin)
     V_inv, _ = inverse_3x3(equations.V)
     S, _ = reduced_system(problem, equations, equations.U, V_inv)
     lu = factorise(S)
     weak, _ = weak_unknowns(lu, S)
     if weak.size:
-        raise ValueError(_datum_defect_message(problem, weak))
-    nc, C = problem.nc, problem.n_cameras
+        cams = np.unique(weak // problem.nc)
+        raise _WeakImages(_datum_defect_message(problem, weak), [problem.block.names[c] for c in cams[:6]])
+    st, nc, C = problem.sparsity, problem.nc, problem.n_cameras
     diag = np.empty((C, nc))
+    S_inv = np.empty((st.n_blocks, nc, nc))
     chunk = max(1, _COVARIANCE_COLUMNS // nc)  # cameras per multi-right-hand-side solve
     for c0 in range(0, C, chunk):
         c1 = min(C, c0 + chunk)
@@ -142,7 +202,19 @@ def covariance_diagonal(problem: AdjustmentProblem, state: State, evaluation: Ev
         E[np.arange(nc * c0, nc * c1), np.arange(n)] = 1.0
         Z = lu.solve(E)
         diag[c0:c1] = Z[np.arange(nc * c0, nc * c1), np.arange(n)].reshape(c1 - c0, nc)
-    return diag
+        sel = np.flatnonzero((st.block_col >= c0) & (st.block_col < c1))
+        rows = st.block_row[sel][:, None] * nc + np.arange(nc)
+        cols = (st.block_col[sel] - c0)[:, None] * nc + np.arange(nc)
+        S_inv[sel] = Z[rows[:, :, None], cols[:, None, :]]
+    return Covariance(diag, residual_cofactors(problem, lin, equations, V_inv, S_inv))
+
+
+class _WeakImages(ValueError):
+    """A datum defect of part of the block; ``images``: the first names of the images concerned."""
+
+    def __init__(self, message: str, images: list):
+        super().__init__(message)
+        self.images = images
 
 
 def _datum_defect_message(problem: AdjustmentProblem, weak: np.ndarray) -> str:
