@@ -121,7 +121,7 @@ SNOOP = dict(images_per_strip=6, forward_overlap=0.8)
 
 def test_sigma0_far_above_one_warns_by_the_chi_square_test():
     from conventions.adjustment import AdjustmentWarning
-    from conventions.adjustment.reliability import VARIANCE_TEST_ALPHA
+    from conventions.adjustment.reliability import VARIANCE_TEST_ALPHA, block_w2_critical
     from scipy import stats
 
     b = _block("aerial", seed=4, gross_error_fraction=0.01, **SNOOP)
@@ -132,7 +132,9 @@ def test_sigma0_far_above_one_warns_by_the_chi_square_test():
     assert any("far above 1" in m for m in r.warnings) and any("data snooping" in m for m in r.warnings)
     clean = _block("aerial", seed=4, **SNOOP)
     quiet = adjust(clean.perturbed(seed=4))
-    assert quiet.sigma0 < limit and quiet.warnings == () and quiet.outliers == (), quiet.warnings
+    assert quiet.sigma0 < limit and quiet.warnings == (), quiet.warnings
+    # without gross errors, what the per-point test names by chance stays below the block's critical value
+    assert all(o["w2"] < block_w2_critical(clean.n_observations) for o in quiet.outliers), quiet.outliers
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

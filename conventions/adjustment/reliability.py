@@ -22,7 +22,9 @@ Schur-reduced structure,
 
 with the blocks of ``S^-1`` on the sparsity pattern of S (the cameras that share a point). For a
 robust loss the test runs on the re-weighted least squares at the solution (weights
-``rho'(s) / sigma^2``), the usual practice after iterative re-weighting.
+``rho'(s) / sigma^2``), the usual practice after iterative re-weighting: a gross error that Huber
+or soft-L1 down-weights keeps ``w2 ~ sqrt(scale |v| / sigma)`` and is named, one that a
+redescending loss (Cauchy) has all but removed is not; its small weight ``rho'(s)`` is the sign.
 
 One pass, not Baarda's iteration (reject the largest, adjust again, test again), which would cost
 an adjustment per gross error. Its approximation: the residuals of the observations of one tie point
@@ -54,6 +56,12 @@ W_TEST_CRITICAL = float(stats.norm.ppf(1.0 - W_TEST_ALPHA / 2.0))
 #: critical value of the test of an image point (both coordinates, chi with 2 degrees of freedom)
 #: at the same alpha0 (3.72)
 W2_TEST_CRITICAL = float(np.sqrt(stats.chi2.ppf(1.0 - W_TEST_ALPHA, 2)))
+
+# ``result.outliers`` lists every image point above ``W2_TEST_CRITICAL``: among K image points
+# without gross errors about ``alpha0 K`` are named by chance. The warning is issued only when
+# the largest ``w2`` exceeds the critical value of the block as a whole (:func:`block_w2_critical`,
+# 5.2 for 600 image points, 6.4 for a million), so that a block without gross errors warns with
+# probability ``alpha0``.
 
 #: an observation whose residual at the approximations is this many times the median residual is
 #: named a gross error when the iterations fail: perturbed approximations (metres, degrees) give
@@ -171,6 +179,13 @@ def named_outliers(problem: AdjustmentProblem, evaluation: Evaluation, w: np.nda
     )
 
 
+def block_w2_critical(n_points: int) -> float:
+    """The critical value of the largest ``w2`` of ``n_points`` independent image points at the
+    block-wise significance ``W_TEST_ALPHA`` (Sidak: ``1 - (1 - alpha0)^(1 / n)`` per point)."""
+    per_point = -np.expm1(np.log1p(-W_TEST_ALPHA) / max(n_points, 1))
+    return float(np.sqrt(stats.chi2.isf(per_point, 2)))
+
+
 def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: float, q_vv: np.ndarray | None) -> Reliability:
     """The tests of a converged adjustment: the w-tests (exact with the cofactors ``q_vv`` (K, 2,
     2); without them ``Q_vv = P^-1``, i.e. the normalised residuals, which never exceed the exact
@@ -182,14 +197,16 @@ def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: floa
     w, w2 = test_statistics(evaluation.v, q_vv, weights)
     outliers = named_outliers(problem, evaluation, w, w2)
     messages = [m for m in (variance_factor_warning(sigma0, problem.dof, problem.options.loss),) if m]
-    if outliers:
+    block_critical = block_w2_critical(w2.size)
+    if outliers and outliers[0]["w2"] > block_critical:
         worst = outliers[0]
         test = (f"Baarda's w-test of each image point, w2 > {W2_TEST_CRITICAL:.3g} at alpha0 = {W_TEST_ALPHA:g}"
                 if exact else f"normalised residuals above {W2_TEST_CRITICAL:.3g} (covariance=False: no cofactors)")
         messages.append(
             f"data snooping ({test}) names {len(outliers)} observation(s) as gross errors; worst: observation "
             f"{worst['observation']} (image {worst['image']!r}, point {worst['point']}, w2 = {worst['w2']:.3g}, "
-            f"{worst['residual_px']:.3g} px); see result.outliers")
+            f"{worst['residual_px']:.3g} px), above {block_critical:.3g}, the critical value for all {w2.size} "
+            "image points together; see result.outliers")
     redundancy = np.stack([q_vv[:, 0, 0], q_vv[:, 1, 1]], axis=-1) * weights[:, None] if exact else None
     return Reliability(w if exact else None, redundancy, outliers, tuple(messages))
 

@@ -63,9 +63,10 @@ class AdjustmentResult:
     warnings : messages (also issued as :class:`AdjustmentWarning`): the chi-square test of the
         variance factor rejecting sigma0, observations named by data snooping, a gross error at the
         approximations when the iterations failed.
-    outliers : the observations data snooping names, largest ``|w|`` first, one dict each:
+    outliers : the observations data snooping names, largest ``w2`` first, one dict each:
         observation (index into the block's observations), image (name), camera, point (indices),
-        w (Baarda's ``|w|``, the larger of x and y), rays (the point's track length), residual_px.
+        w (Baarda's ``|w|``, the larger of x and y), w2 (the test of the image point, both
+        coordinates, which names it), rays (the point's track length), residual_px.
     w_test : (K, 2) Baarda's ``w`` of every image coordinate, redundancy : (K, 2) its redundancy
         number ``r = q_vv p``; None when ``covariance=False`` (then ``outliers`` come from the
         normalised residuals, which never exceed ``|w|``).
@@ -162,8 +163,8 @@ def adjusted_block(problem: AdjustmentProblem, state: State) -> Block:
 
 @dataclass(frozen=True, eq=False)
 class Covariance:
-    """diag (C, nc): the diagonal of ``S^-1``; q_vv (K, 2): the diagonal of the residual
-    cofactors ``Q_vv`` of the image coordinates, mm^2 (both for sigma0 = 1)."""
+    """diag (C, nc): the diagonal of ``S^-1``; q_vv (K, 2, 2): the blocks ``Q_vv,kk`` of the
+    residual cofactors of the image observations, mm^2 (both for sigma0 = 1)."""
 
     diag: np.ndarray
     q_vv: np.ndarray
