@@ -232,8 +232,8 @@ def test_compiled_residual_cofactors_equal_numpy(kw):
     np.testing.assert_allclose(residual_cofactors(compiled, lin, eq, V_inv, S_inv), ref, rtol=0,
                                atol=1e-9 * b.sigma_xy**2)
     # the whole path (each backend's own S and its inverse; self-calibration makes S ill-conditioned)
-    np.testing.assert_allclose(covariance(compiled, state, evaluation).q_vv, covariance(problem, state, evaluation).q_vv,
-                               rtol=0, atol=1e-8 * b.sigma_xy**2)
+    whole = covariance(problem, state, evaluation).q_vv
+    np.testing.assert_allclose(covariance(compiled, state, evaluation).q_vv, whole, rtol=0, atol=1e-8 * b.sigma_xy**2)
 
 
 def _s_inverse_blocks(problem, eq, V_inv):

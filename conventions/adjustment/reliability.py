@@ -186,7 +186,8 @@ def block_w2_critical(n_points: int) -> float:
     return float(np.sqrt(stats.chi2.isf(per_point, 2)))
 
 
-def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: float, q_vv: np.ndarray | None) -> Reliability:
+def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: float,
+                q_vv: np.ndarray | None) -> Reliability:
     """The tests of a converged adjustment: the w-tests (exact with the cofactors ``q_vv`` (K, 2,
     2); without them ``Q_vv = P^-1``, i.e. the normalised residuals, which never exceed the exact
     statistics), the named outliers and the warnings."""
@@ -226,7 +227,7 @@ def gross_error_at_start(problem: AdjustmentProblem) -> str | None:
     c = int(block.cam_idx[k])
     pixel = block.cameras[c].interior.pixel_size
     size = f"{np.linalg.norm(evaluation.v[k]) / pixel:.4g} px" if pixel else f"{np.linalg.norm(evaluation.v[k]):.4g} mm"
-    share = 0.5 * evaluation.s[k] / max(evaluation.cost, 1e-300)
+    share = evaluation.s[k] / max(float(evaluation.s.sum()), 1e-300)
     return (f"observation {k} (image {block.names[c]!r}, point {int(block.pt_idx[k])}) is {size} off at the "
-            f"approximations, {ratio:.3g} times the median residual and {100 * share:.3g} % of the cost: a gross "
-            "error; remove or correct it (or use a robust loss)")
+            f"approximations, {ratio:.3g} times the median residual and {100 * share:.3g} % of the squared image "
+            "residuals: a gross error; remove or correct it (or use a robust loss)")

@@ -191,7 +191,8 @@ def _point_cofactors(W, V_inv, S_inv, cam_idx, point_major, T, Q_pp):  # pragma:
             a = pm_obs[ia]
             for i in range(nc):
                 for j in range(3):
-                    Y[ia - s0, i, j] = W[a, i, 0] * V_inv[pt, 0, j] + W[a, i, 1] * V_inv[pt, 1, j] + W[a, i, 2] * V_inv[pt, 2, j]
+                    Y[ia - s0, i, j] = (W[a, i, 0] * V_inv[pt, 0, j] + W[a, i, 1] * V_inv[pt, 1, j]
+                                        + W[a, i, 2] * V_inv[pt, 2, j])
         for ia in range(s0, s1):
             a = pm_obs[ia]
             for ib in range(s0, s1):
