@@ -37,6 +37,9 @@ def test_huber_and_soft_l1_converge_with_one_percent_gross_errors(kind):
     for loss in ("huber", "soft_l1"):
         r = adjust(start, loss=loss, covariance=False)
         assert r.converged and r.status.startswith("converged: re-weighting settled"), (kind, loss, r.status)
+        assert "then least squares with the weights frozen" in r.status, r.status
+        frozen = [h["weights_frozen"] for h in r.history[1:]]
+        assert frozen[-1] and frozen == sorted(frozen), frozen  # once frozen, the weights stay frozen
         assert r.iterations < 60, (kind, loss, r.iterations)
         assert err(r) < 1.2 * err(clean), (kind, loss, err(r), err(clean))
 

@@ -52,8 +52,9 @@ def adjust(
         each image point; ``loss_scale`` is the knee in units of sigma.
     max_iterations, ftol (relative cost decrease), xtol (relative step size), step_tol (largest
         step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``): stopping
-        rules. A robust loss also stops once the re-weighting has settled: relative cost decrease
-        below ``solver.IRLS_FTOL`` and every camera step below ``solver.IRLS_STEP_TOL`` std devs.
+        rules. A robust loss freezes its weights once the re-weighting has settled (relative cost
+        decrease below ``solver.IRLS_FTOL``, no function of the camera unknowns moving by more than
+        ``solver.IRLS_STEP_TOL`` of its std dev) and ends as least squares with those weights.
     initial_lambda : the starting Levenberg-Marquardt damping (a factor of the diagonal).
     covariance : compute ``exterior_std`` (diagonal blocks of ``S^-1``; costs one multi-RHS solve).
     on_divergence : ``"raise"`` an :class:`AdjustmentError`, or ``"return"`` the result with

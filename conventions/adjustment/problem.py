@@ -202,15 +202,21 @@ class AdjustmentProblem:
                                     state.R_world_from_cam, state.X_world, self.cam_idx, self.pt_idx,
                                     require_in_front=False)
 
-    def evaluate(self, state: State) -> Evaluation | None:
-        """Residuals and cost at ``state``; None if a point is behind (or on) a camera's plane."""
+    def evaluate(self, state: State, frozen_weights: np.ndarray | None = None) -> Evaluation | None:
+        """Residuals and cost at ``state``; None if a point is behind (or on) a camera's plane.
+
+        frozen_weights : (K,) factors ``w`` that replace the loss: ``rho(s) = w s`` (the least
+        squares of the re-weighting with its weights held), or None for the options' loss."""
         d = state.X_world[self.pt_idx] - state.positions[self.cam_idx]
         Zbar = np.einsum("kj,kj->k", state.R_world_from_cam[self.cam_idx][:, :, 2], d)
         if not np.all(Zbar < 0) or not np.all(np.isfinite(Zbar)):
             return None
         v = self.project(state) - self.block.xy_photo
         s = np.einsum("ki,ki->k", v, v) * self.weight_image
-        rho, drho = loss(s, self.options.loss, self.options.loss_scale)
+        if frozen_weights is None:
+            rho, drho = loss(s, self.options.loss, self.options.loss_scale)
+        else:
+            rho, drho = frozen_weights * s, frozen_weights
         cost = 0.5 * rho.sum()
         vg = state.X_world[self.gcp.index] - self.gcp.X_world
         cost += 0.5 * np.sum(vg * vg * self.gcp.weight)

@@ -25,6 +25,8 @@ robust loss the test runs on the re-weighted least squares at the solution (weig
 ``rho'(s) / sigma^2``), the usual practice after iterative re-weighting: a gross error that Huber
 or soft-L1 down-weights keeps ``w2 ~ sqrt(scale |v| / sigma)`` and is named, one that a
 redescending loss (Cauchy) has all but removed is not; its small weight ``rho'(s)`` is the sign.
+A robust loss has dealt with its gross errors, so it gets the statistics but no warnings (its
+sigma0 is not chi-square distributed).
 
 One pass, not Baarda's iteration (reject the largest, adjust again, test again), which would cost
 an adjustment per gross error. Its approximation: the residuals of the observations of one tie point
@@ -197,6 +199,8 @@ def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: floa
         q_vv = np.eye(2) / weights[:, None, None]
     w, w2 = test_statistics(evaluation.v, q_vv, weights)
     outliers = named_outliers(problem, evaluation, w, w2)
+    if problem.options.loss != "trivial":  # the loss has dealt with the gross errors: statistics, no warnings
+        return Reliability(w if exact else None, _redundancy(q_vv, weights) if exact else None, outliers, ())
     messages = [m for m in (variance_factor_warning(sigma0, problem.dof, problem.options.loss),) if m]
     block_critical = block_w2_critical(w2.size)
     if outliers and outliers[0]["w2"] > block_critical:
@@ -208,8 +212,12 @@ def reliability(problem: AdjustmentProblem, evaluation: Evaluation, sigma0: floa
             f"{worst['observation']} (image {worst['image']!r}, point {worst['point']}, w2 = {worst['w2']:.3g}, "
             f"{worst['residual_px']:.3g} px), above {block_critical:.3g}, the critical value for all {w2.size} "
             "image points together; see result.outliers")
-    redundancy = np.stack([q_vv[:, 0, 0], q_vv[:, 1, 1]], axis=-1) * weights[:, None] if exact else None
-    return Reliability(w if exact else None, redundancy, outliers, tuple(messages))
+    return Reliability(w if exact else None, _redundancy(q_vv, weights) if exact else None, outliers, tuple(messages))
+
+
+def _redundancy(q_vv: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(K, 2) redundancy numbers ``q_vv,ii p_i`` of the image coordinates."""
+    return np.stack([q_vv[:, 0, 0], q_vv[:, 1, 1]], axis=-1) * weights[:, None]
 
 
 def gross_error_at_start(problem: AdjustmentProblem) -> str | None:

@@ -58,11 +58,13 @@ class AdjustmentResult:
         points (m), or None without check points.
     residuals : statistics of the image residuals (mm, px, normalised), GCP residuals (m) and
         prior residuals (m).
-    history : one dict per iteration: cost, lambda, accepted, max position / angle step, time.
+    history : one dict per iteration: cost, lambda, accepted, max position / angle step, time,
+        step_sigma, weights_frozen (a robust loss's last iterations, whose cost is the least squares
+        with the weights frozen).
     converged, status, iterations, wall_s.
     warnings : messages (also issued as :class:`AdjustmentWarning`): the chi-square test of the
-        variance factor rejecting sigma0, observations named by data snooping, a gross error at the
-        approximations when the iterations failed.
+        variance factor rejecting sigma0 and observations named by data snooping (trivial loss),
+        a gross error at the approximations when the iterations failed.
     outliers : the observations data snooping names, largest ``w2`` first, one dict each:
         observation (index into the block's observations), image (name), camera, point (indices),
         w (Baarda's ``|w|``, the larger of x and y), w2 (the test of the image point, both

@@ -7,11 +7,16 @@ relative step (``xtol``), largest step in units of the a-priori conditional std 
 ``1 / sqrt(N_ii)`` (``step_tol``), ``max_iterations``; divergence: a Gauss-Newton cost growing
 three iterations running, a Gauss-Newton step putting points behind cameras, damping exhausted.
 
-A robust loss adds the re-weighting's own rule (``IRLS_FTOL``, ``IRLS_STEP_TOL``): re-weighted
-least squares converges linearly, and a Huber or soft-L1 cost is flat along a valley wherever a
-gross error sits on a point with little redundancy (a tie point on two rays whose one ray is the
-outlier: any split of the y-parallax between the two rays in the loss's linear zone costs the same),
-so the strict ``ftol`` / ``step_tol`` are never met there although the estimate no longer changes.
+A robust loss adds the re-weighting's own rule. Re-weighted least squares converges linearly, and
+a Huber or soft-L1 cost is flat along a valley wherever a gross error sits on a point with little
+redundancy (a tie point on two rays whose one ray is the outlier: any split of the y-parallax
+between the two rays in the loss's linear zones costs the same), so the strict ``ftol`` /
+``step_tol`` are never met there although the estimate no longer changes. Once the re-weighting
+has settled (``IRLS_FTOL``, ``IRLS_STEP_TOL``) the weights ``rho'(s)`` are frozen and the
+iterations go on as ordinary weighted least squares, which has one minimum and meets the strict
+rules in a few iterations (the photogrammetric practice: the last adjustment of a robust
+re-weighting is a least-squares one with the final weights). As the losses are concave in ``s``,
+``rho(s) <= rho(s0) + rho'(s0) (s - s0)``: lowering the frozen cost lowers the robust cost too.
 """
 
 from __future__ import annotations
@@ -30,15 +35,15 @@ from .problem import AdjustmentProblem, Evaluation, State
 #: iterations on the 400-image bench block, with the same final cost.
 LM_MIN_DECREASE = 0.1
 
-#: Re-weighting stopping rule of the robust losses: the relative decrease of the re-weighted cost
-#: at most this (Ceres' default ``function_tolerance``) ...
-IRLS_FTOL = 1e-6
+#: The re-weighting of a robust loss has settled when an accepted step lowers the robust cost by
+#: a relative amount of at most this ...
+IRLS_FTOL = 1e-5
 
-#: ... and every camera unknown's step at most this many of its a-priori conditional std devs
-#: ``1 / sqrt(N_ii)``, the step solved with the weights frozen at the current residuals (so the
-#: iterate is a fixed point of the re-weighting to that tolerance). Tie points are left out: on the
-#: flat valley of a robust cost (see the module docstring) they are not determined by it, and the
-#: cost rule bounds their joint step: 0.5 h^T N h is the cost decrease of a Gauss-Newton step.
+#: ... and moves no function of the camera unknowns by more than this many of its std devs (the
+#: step ``dc`` solved with the weights of the current residuals, measured as ``sqrt(dc^T S dc)``;
+#: the iterate is then a fixed point of the re-weighting to that tolerance). Tie points are left
+#: out: in the flat valleys of the robust cost (see the module docstring) they are not determined
+#: by it; the least squares with the weights frozen then fixes them.
 IRLS_STEP_TOL = 0.01
 
 #: damping above which LM gives up: the step is then ~1e-16 of the diagonally scaled gradient
@@ -87,23 +92,24 @@ def solve(problem: AdjustmentProblem, t_start: float) -> Solution:
     nu = 2.0
     history = [dict(iteration=0, cost=evaluation.cost, lambda_=lam, accepted=True, max_dpos=0.0, max_dang=0.0,
                     time_s=time.perf_counter() - t_start)]
-    status, it, linear = "", 0, None
+    status, it, linear, frozen = "", 0, None, None
     while not status and it < opts.max_iterations:
         it += 1
         if linear is None:
             linear = _LinearSystem.at(problem, state, evaluation)
             if it == 1:
                 check_point_geometry(linear.equations.V, problem.fixed_point)
-        d_cameras, d_points = _damped_step(problem, linear, lam)
+        d_cameras, d_points, step_cam = _damped_step(problem, linear, lam)
         trial = problem.stepped(state, d_cameras, d_points)
-        trial_eval = problem.evaluate(trial) if np.all(trial.f > 0) else None
+        trial_eval = problem.evaluate(trial, frozen) if np.all(trial.f > 0) else None
         new_cost = trial_eval.cost if trial_eval is not None else np.inf
         actual = evaluation.cost - new_cost
-        step_sig, step_rel, step_cam = _step_sizes(state, d_cameras, d_points, linear)
+        step_sig, step_rel = _step_sizes(state, d_cameras, d_points, linear)
         accepted = np.isfinite(new_cost) and (actual >= 0 or opts.method == "gn")
         history.append(dict(iteration=it, cost=float(new_cost), lambda_=lam, accepted=bool(accepted),
-                            step_sigma=step_sig, max_dpos=float(np.abs(d_cameras[:, :3]).max()),
-                            max_dang=float(np.abs(d_cameras[:, 3:6]).max()), time_s=time.perf_counter() - t_start))
+                            step_sigma=step_sig, step_sigma_cameras=step_cam,
+                            max_dpos=float(np.abs(d_cameras[:, :3]).max()), max_dang=float(np.abs(d_cameras[:, 3:6]).max()),
+                            weights_frozen=frozen is not None, time_s=time.perf_counter() - t_start))
         if accepted:
             rel_dec = actual / max(evaluation.cost, 1e-300)
             if opts.method == "lm":
@@ -111,15 +117,25 @@ def solve(problem: AdjustmentProblem, t_start: float) -> Solution:
                 gain = actual / pred if pred > 0 else 0.0
                 lam, nu = max(lam * max(LM_MIN_DECREASE, 1.0 - (2.0 * gain - 1.0) ** 3), 1e-15), 2.0
             state, evaluation, linear = problem.recentred(trial), trial_eval, None
-            status = _status_after_accepted(opts, history, actual, evaluation.cost, rel_dec,
-                                            (step_rel, step_sig, step_cam))
+            status = _status_after_accepted(opts, history, actual, evaluation.cost, rel_dec, step_rel, step_sig)
+            if not status and frozen is None and opts.loss != "trivial" and 0.0 <= rel_dec <= IRLS_FTOL \
+                    and step_cam <= IRLS_STEP_TOL:
+                frozen = evaluation.drho.copy()  # the re-weighting has settled: least squares from here
+                evaluation = problem.evaluate(state, frozen)
         else:
             status = _status_after_rejected(opts, trial_eval, new_cost, actual, evaluation.cost, step_rel)
             if not status:
                 lam, nu = lam * nu, nu * 2.0
                 if lam > LM_MAX_DAMPING:
                     status = "diverged: damping exhausted without a decrease of the cost"
-    return Solution(state, evaluation, history, status or "max_iterations", it)
+    status = status or "max_iterations"
+    if frozen is not None:
+        evaluation = problem.evaluate(state)  # the robust cost and weights at the solution
+        if status.startswith("converged"):
+            status = (f"converged: re-weighting settled (relative cost decrease below {IRLS_FTOL:g}, camera steps "
+                      f"below {IRLS_STEP_TOL:g} std dev), then least squares with the weights frozen: "
+                      + status[len("converged: "):])
+    return Solution(state, evaluation, history, status, it)
 
 
 def _evaluate_start(problem: AdjustmentProblem) -> Evaluation:
@@ -131,9 +147,12 @@ def _evaluate_start(problem: AdjustmentProblem) -> Evaluation:
     return evaluation
 
 
-def _damped_step(problem: AdjustmentProblem, linear: _LinearSystem, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """(d_cameras (C, nc), d_points (P, 3)): the solution of the normal equations with ``lam``
-    times their (floored) diagonal added, by the Schur complement onto the cameras."""
+def _damped_step(problem: AdjustmentProblem, linear: _LinearSystem, lam: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(d_cameras (C, nc), d_points (P, 3), camera step): the solution of the normal equations with
+    ``lam`` times their (floored) diagonal added, by the Schur complement onto the cameras. The
+    camera step is ``sqrt(dc^T S dc)``: no function ``a^T c`` of the camera unknowns moves by more
+    than this many of its std devs ``sqrt(a^T S^-1 a)`` (Cauchy-Schwarz; S^-1 is their covariance
+    for sigma0 = 1, and the damping only makes the bound larger)."""
     eq = linear.equations
     U = eq.U.copy()
     V = eq.V.copy()
@@ -149,7 +168,8 @@ def _damped_step(problem: AdjustmentProblem, linear: _LinearSystem, lam: float) 
     if not np.all(np.isfinite(d_cameras)):
         raise ValueError("the reduced normal equations gave a non-finite step: datum defect or disconnected block")
     d_cameras[problem.fixed_camera] = 0.0
-    return d_cameras, back_substitute(problem, eq, V_inv, d_cameras)
+    camera_step = float(np.sqrt(max(np.sum(d_cameras * rhs), 0.0)))
+    return d_cameras, back_substitute(problem, eq, V_inv, d_cameras), camera_step
 
 
 def _predicted_decrease(linear: _LinearSystem, d_cameras, d_points, lam: float) -> float:
@@ -159,22 +179,20 @@ def _predicted_decrease(linear: _LinearSystem, d_cameras, d_points, lam: float) 
                   np.sum(d_points * (eq.b_pt + (lam * np.maximum(linear.V_diag, 1e-12) * d_points))))
 
 
-def _step_sizes(state: State, d_cameras, d_points, linear: _LinearSystem) -> tuple[float, float, float]:
-    """(largest step in a-priori std devs ``1 / sqrt(N_ii)``, largest relative step, largest step of
-    a camera unknown in its a-priori std devs): positions and points relative to their largest
-    coordinate (at least 1 m), angles in radians."""
-    step_cam = float(np.max(np.abs(d_cameras) * np.sqrt(np.maximum(linear.U_diag, 0.0))))
-    step_sig = max(step_cam, float(np.max(np.abs(d_points) * np.sqrt(np.maximum(linear.V_diag, 0.0)))))
+def _step_sizes(state: State, d_cameras, d_points, linear: _LinearSystem) -> tuple[float, float]:
+    """(largest step in a-priori std devs ``1 / sqrt(N_ii)``, largest relative step): positions and
+    points relative to their largest coordinate (at least 1 m), angles in radians."""
+    step_sig = max(float(np.max(np.abs(d_cameras) * np.sqrt(np.maximum(linear.U_diag, 0.0)))),
+                   float(np.max(np.abs(d_points) * np.sqrt(np.maximum(linear.V_diag, 0.0)))))
     n_cameras = d_cameras.shape[0]
     step_rel = max(np.abs(d_cameras[:, :3]).max() / max(np.abs(state.positions).max(), 1.0) if n_cameras else 0.0,
                    np.abs(d_cameras[:, 3:6]).max(), np.abs(d_points).max() / max(np.abs(state.X_world).max(), 1.0))
-    return step_sig, step_rel, step_cam
+    return step_sig, step_rel
 
 
-def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_dec: float, steps: tuple) -> str:
-    """Why to stop after an accepted step (``cost``: the new cost; ``steps``: the relative step, the
-    largest step in std devs and the largest camera step in std devs), or "" to go on."""
-    step_rel, step_sig, step_cam = steps
+def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_dec: float, step_rel: float,
+                           step_sig: float) -> str:
+    """Why to stop after an accepted step (``cost``: the new cost), or "" to go on."""
     if opts.method == "gn" and actual < -1e-6 * abs(cost):
         # Gauss-Newton without damping: a growing cost three times running is divergence
         if len(history) >= 4 and all(history[-j]["cost"] > history[-j - 1]["cost"] for j in (1, 2, 3)):
@@ -185,9 +203,6 @@ def _status_after_accepted(opts, history: list, actual: float, cost: float, rel_
         return "converged: relative step below xtol"
     if step_sig <= opts.step_tol:
         return "converged: step below step_tol standard deviations"
-    if opts.loss != "trivial" and 0.0 <= rel_dec <= IRLS_FTOL and step_cam <= IRLS_STEP_TOL:
-        return (f"converged: re-weighting settled (relative cost decrease below {IRLS_FTOL:g}, camera steps "
-                f"below {IRLS_STEP_TOL:g} std dev)")
     return ""
 
 
