@@ -51,8 +51,10 @@ def adjust(
     loss : ``"trivial"``, ``"huber"``, ``"cauchy"`` or ``"soft_l1"``, on ``s = |v|^2 / sigma^2`` of
         each image point; ``loss_scale`` is the knee in units of sigma.
     max_iterations, ftol (relative cost decrease), xtol (relative step size), step_tol (largest
-        step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``; the
-        iteratively re-weighted robust losses converge linearly and stop on this one): stopping rules.
+        step of an unknown in units of its a-priori conditional std dev ``1 / sqrt(N_ii)``): stopping
+        rules. A robust loss freezes its weights once the re-weighting has settled (relative cost
+        decrease below ``solver.IRLS_FTOL``, no function of the camera unknowns moving by more than
+        ``solver.IRLS_STEP_TOL`` of its std dev) and ends as least squares with those weights.
     initial_lambda : the starting Levenberg-Marquardt damping (a factor of the diagonal).
     covariance : compute ``exterior_std`` (diagonal blocks of ``S^-1``; costs one multi-RHS solve).
     on_divergence : ``"raise"`` an :class:`AdjustmentError`, or ``"return"`` the result with
@@ -62,13 +64,21 @@ def adjust(
     options : an :class:`~conventions.adjustment.AdjustOptions` holding all of the above, instead
         of the keywords (which must then be left at their defaults).
 
+    A converged result is tested (:mod:`conventions.adjustment.reliability`): the chi-square test of
+    the variance factor, and Baarda's data snooping, which names suspected gross errors in
+    ``result.outliers`` (``result.w_test``, ``result.redundancy`` per image coordinate); what the
+    tests reject is in ``result.warnings`` and issued as an
+    :class:`~conventions.adjustment.AdjustmentWarning`.
+
     Raises
     ------
     ValueError : an image sees fewer than 3 points, a tie point is seen once, the block has no
         datum (no GCPs, priors or fixed cameras), bad options.
     TypeError : ``block`` is not a Block; ``options`` given together with other keywords.
     AdjustmentError : the iterations diverged (cost growing or non-finite, points behind cameras,
-        damping exhausted) and ``on_divergence="raise"``.
+        damping exhausted, or stopped unconverged where the normal equations are singular) and
+        ``on_divergence="raise"``; the status names an observation that was a gross error at the
+        approximations.
     """
     keywords = {name: value for name, value in locals().items() if name not in ("block", "options")}
     t_start = time.perf_counter()
