@@ -11,7 +11,8 @@ and BAL), :mod:`.colmap_model` (COLMAP text / binary through ``pycolmap.Reconstr
 
 Failure policy: a file that cannot be parsed raises :class:`ParseError` naming the file and line;
 writers write to a temporary file in the target folder and rename it into place, so a failure never
-leaves a half-written output file.
+leaves a half-written output file. Temporaries are named ``.conventions-tmp-<target>.<pid>.*``; one
+whose process is gone (a writer killed mid-write) is removed by the next write to the same target.
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ from ..camera import Camera
 
 __all__ = ["Scene", "ParseError", "atomic_write_text", "atomic_write_bytes", "atomic_directory"]
 
+#: prefix of every temporary file or folder a writer creates beside its target
+TMP_PREFIX = ".conventions-tmp-"
+
 
 class ParseError(ValueError):
     """A file that cannot be read: the message starts with ``file:line:``."""
@@ -36,6 +40,13 @@ class ParseError(ValueError):
         self.path, self.line = str(path), line
         where = f"{path}:{line}" if line is not None else f"{path}"
         super().__init__(f"{where}: {message}")
+
+
+def frozen_copy(values, dtype, shape: tuple[int, ...]) -> np.ndarray:
+    """A read-only copy of ``values`` as ``dtype`` reshaped to ``shape``."""
+    a = np.array(values, dtype=dtype, copy=True).reshape(shape)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass
@@ -70,14 +81,19 @@ class Scene:
         for i, c in enumerate(self.cameras):
             if not isinstance(c, Camera):
                 raise TypeError(f"Scene camera {i} ({self.names[i]!r}) must be a conventions.Camera, got {type(c).__name__}")
-        self.points_world = np.asarray(self.points_world, dtype=np.float64).reshape(-1, 3)
+        # copies, read-only (as Block's): a scene never shares memory with the caller's arrays
+        self.cameras = list(self.cameras)
+        self.points_world = frozen_copy(self.points_world, np.float64, (-1, 3))
         P = len(self.points_world)
-        self.colors = np.asarray(self.colors, dtype=np.uint8).reshape(-1, 3) if len(self.colors) else np.zeros((P, 3), np.uint8)
+        cols = np.asarray(self.colors)
+        if cols.size and np.issubdtype(cols.dtype, np.number) and (cols.min() < 0 or cols.max() > 255):
+            raise ValueError(f"Scene colours must be 0..255, got values from {cols.min()} to {cols.max()}")
+        self.colors = frozen_copy(cols, np.uint8, (-1, 3)) if len(cols) else frozen_copy(np.zeros((P, 3)), np.uint8, (-1, 3))
         if len(self.colors) != P:
             raise ValueError(f"Scene has {P} points but {len(self.colors)} colours")
-        self.obs_camera = np.asarray(self.obs_camera, dtype=np.int64).reshape(-1)
-        self.obs_point = np.asarray(self.obs_point, dtype=np.int64).reshape(-1)
-        self.obs_xy_photo = np.asarray(self.obs_xy_photo, dtype=np.float64).reshape(-1, 2)
+        self.obs_camera = frozen_copy(self.obs_camera, np.int64, (-1,))
+        self.obs_point = frozen_copy(self.obs_point, np.int64, (-1,))
+        self.obs_xy_photo = frozen_copy(self.obs_xy_photo, np.float64, (-1, 2))
         K = len(self.obs_camera)
         if not (len(self.obs_point) == K == len(self.obs_xy_photo)):
             raise ValueError("Scene observation arrays obs_camera, obs_point, obs_xy_photo differ in length")
@@ -101,9 +117,52 @@ class Scene:
         return f"{len(self)} camera(s), {self.n_points} point(s), {self.n_observations} observation(s)"
 
 
+def _tmp_prefix(path: Path) -> str:
+    return f"{TMP_PREFIX}{path.name}."
+
+
+def _clean_stale(path: Path) -> None:
+    """Remove temporaries of ``path`` left by writers that were killed.
+
+    A temporary's name holds its writer's process id; one whose process is gone is stale. A
+    temporary of a live process (another writer at work right now) is left alone.
+    """
+    prefix = _tmp_prefix(path)
+    try:
+        entries = list(path.parent.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        if not entry.name.startswith(prefix):
+            continue
+        pid_text = entry.name[len(prefix):].split(".", 1)[0]
+        if not pid_text.isdigit() or _alive(int(pid_text)):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            try:
+                entry.unlink()
+            except OSError:
+                pass
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # exists (another user's) or unknowable: keep it
+    return True
+
+
 def _tmp_beside(path: Path) -> tuple[int, str]:
     path.parent.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _clean_stale(path)
+    return tempfile.mkstemp(prefix=f"{_tmp_prefix(path)}{os.getpid()}.", suffix=".tmp", dir=path.parent)
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -140,7 +199,8 @@ class atomic_directory:
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(f"{self.path} exists and is not a folder")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent))
+        _clean_stale(self.path)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f"{_tmp_prefix(self.path)}{os.getpid()}.", suffix=".tmp", dir=self.path.parent))
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> bool:

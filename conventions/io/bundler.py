@@ -33,6 +33,7 @@ from ..camera import Camera, Exterior, Interior
 from ..distortion import NotRepresentableError, OpenCVDistortion
 from ..adapters.opencv import opencv_distortion
 from . import ParseError, Scene, atomic_write_text
+from ._numbers import parse_float, parse_int
 
 __all__ = ["BundlerCamera", "BundlerModel", "read_bundler", "write_bundler", "read_bal",
            "scene_from_bundler", "bundler_from_scene", "bundler_residuals"]
@@ -70,6 +71,9 @@ class BundlerModel:
     obs_point: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     obs_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     obs_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: the file read, and the line of each camera's last number, so conversion errors name them
+    source: str | None = None
+    camera_lines: list[int] = field(default_factory=list)
 
 
 class _Lines:
@@ -96,13 +100,8 @@ class _Lines:
         ln, toks = self.next(what)
         if n is not None and len(toks) != n:
             raise ParseError(self.path, ln, f"{what}: expected {n} numbers, got {len(toks)}")
-        try:
-            vals = [kind(t) for t in toks]
-        except ValueError:
-            raise ParseError(self.path, ln, f"{what}: not a number in {' '.join(toks)!r}") from None
-        if kind is float and not np.all(np.isfinite(vals)):
-            raise ParseError(self.path, ln, f"{what}: non-finite value in {' '.join(toks)!r}")
-        return ln, vals
+        parse = parse_float if kind is float else parse_int
+        return ln, [parse(t, self.path, ln, what) for t in toks]
 
     def rest(self) -> int | None:
         """Line number of the first non-blank line left, or None."""
@@ -120,22 +119,20 @@ def read_bundler(path) -> BundlerModel:
         raise ParseError(path, 1, f"not a Bundler v0.3 file: first line must be {HEADER!r}, got {(L.lines or [''])[0][:40]!r}")
     L.i = 1
     ln, toks = L.next("the header '<num_cameras> <num_points>'")
-    if len(toks) != 2 or not all(t.isdigit() for t in toks):
+    if len(toks) != 2:
         raise ParseError(path, ln, f"header must be two counts '<num_cameras> <num_points>', got {' '.join(toks)!r}")
-    n_cam, n_pt = int(toks[0]), int(toks[1])
-    cams = []
+    n_cam, n_pt = (parse_int(t, path, ln, "header '<num_cameras> <num_points>'", low=0) for t in toks)
+    cams, cam_lines = [], []
     for c in range(n_cam):
         what = f"camera {c} of {n_cam} (header line {ln} declares {n_cam} cameras)"
-        _, fk = L.numbers(what + ": f k1 k2", 3)
+        f_line, fk = L.numbers(what + ": f k1 k2", 3)
         R = np.array([L.numbers(what + f": R row {r + 1}", 3)[1] for r in range(3)])
+        R_line = L.i
         _, t = L.numbers(what + ": t", 3)
         cam = BundlerCamera(fk[0], fk[1], fk[2], R, np.array(t))
-        if cam.registered:
-            try:
-                _rot.check_rotation_matrix(R, f"camera {c} R", tol=1e-6)
-            except ValueError as exc:
-                raise ParseError(path, L.i - 1, str(exc)) from None
+        _check_camera(cam, c, path, f_line, R_line)
         cams.append(cam)
+        cam_lines.append(f_line)
     pts, cols, oc, op, ok, oxy = [], [], [], [], [], []
     for p in range(n_pt):
         what = f"point {p} of {n_pt} (header line {ln} declares {n_pt} points)"
@@ -145,18 +142,14 @@ def read_bundler(path) -> BundlerModel:
             raise ParseError(path, lc, f"{what}: colour {col} outside 0..255")
         cols.append(col)
         lv, toks = L.next(what + ": view list")
-        try:
-            nv = int(toks[0])
-        except ValueError:
-            raise ParseError(path, lv, f"{what}: view list must start with its length, got {toks[0]!r}") from None
+        nv = parse_int(toks[0], path, lv, f"{what}: the view list's length", low=0)
         if len(toks) != 1 + 4 * nv:
             raise ParseError(path, lv, f"{what}: view list declares {nv} views = {1 + 4 * nv} numbers, got {len(toks)}")
         for v in range(nv):
             a = toks[1 + 4 * v: 5 + 4 * v]
-            try:
-                ci, key, x, y = int(a[0]), int(a[1]), float(a[2]), float(a[3])
-            except ValueError:
-                raise ParseError(path, lv, f"{what}: view {v} is not 'camera key x y': {' '.join(a)!r}") from None
+            vw = f"{what}: view {v} ('camera key x y')"
+            ci, key = parse_int(a[0], path, lv, vw), parse_int(a[1], path, lv, vw)
+            x, y = parse_float(a[2], path, lv, vw), parse_float(a[3], path, lv, vw)
             if not (0 <= ci < n_cam):
                 raise ParseError(path, lv, f"{what}: view {v} refers to camera {ci}, the file has {n_cam}")
             if not cams[ci].registered:
@@ -167,7 +160,22 @@ def read_bundler(path) -> BundlerModel:
         raise ParseError(path, extra, f"data after the {n_pt} points the header (line {ln}) declares")
     return BundlerModel(cams, np.array(pts, dtype=np.float64).reshape(-1, 3), np.array(cols, dtype=np.uint8).reshape(-1, 3),
                         np.array(oc, dtype=np.int64), np.array(op, dtype=np.int64), np.array(ok, dtype=np.int64),
-                        np.array(oxy, dtype=np.float64).reshape(-1, 2))
+                        np.array(oxy, dtype=np.float64).reshape(-1, 2), str(path), cam_lines)
+
+
+def _check_camera(cam: BundlerCamera, c: int, path: Path, f_line: int, R_line: int) -> None:
+    """Refuse at ``path:line`` what :func:`scene_from_bundler` would refuse later without a line.
+
+    The orthonormality tolerance is the one every rotation of the project is checked against, so
+    a file that reads also converts.
+    """
+    if cam.f < 0:
+        raise ParseError(path, f_line, f"camera {c}: f = {cam.f!r} < 0")
+    if cam.registered:
+        try:
+            _rot.check_rotation_matrix(cam.R, f"camera {c} R")
+        except ValueError as exc:
+            raise ParseError(path, R_line, str(exc)) from None
 
 
 def read_bal(path) -> BundlerModel:
@@ -182,45 +190,48 @@ def read_bal(path) -> BundlerModel:
         toks_lines = path.read_text(encoding="utf-8").splitlines()
     except OSError as exc:
         raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParseError(path, None, f"not a text file ({exc.reason})") from None
     # flatten to (line, token) so errors still name a line
     flat = [(i + 1, t) for i, line in enumerate(toks_lines) for t in line.split()]
     if len(flat) < 3:
         raise ParseError(path, 1, "BAL header must be 'num_cameras num_points num_observations'")
-    try:
-        n_cam, n_pt, n_obs = (int(t) for _, t in flat[:3])
-    except ValueError:
-        raise ParseError(path, flat[0][0], "BAL header must be three integer counts") from None
+    n_cam, n_pt, n_obs = (parse_int(t, path, ln, "BAL header 'num_cameras num_points num_observations'", low=0)
+                          for ln, t in flat[:3])
     need = 3 + 4 * n_obs + 9 * n_cam + 3 * n_pt
     if len(flat) != need:
-        ln = flat[-1][0] if len(flat) > need else len(toks_lines)
+        ln = flat[need][0] if len(flat) > need else len(toks_lines)
         raise ParseError(path, ln, f"header declares {n_cam} cameras, {n_pt} points, {n_obs} observations = {need} numbers; "
                          f"the file has {len(flat)}")
 
-    def num(k: int, kind=float):
+    def num(k: int, what: str, kind=float, **bounds):
         ln, t = flat[k]
-        try:
-            v = kind(t)
-        except ValueError:
-            raise ParseError(path, ln, f"not a number: {t!r}") from None
-        return v
+        return parse_float(t, path, ln, what) if kind is float else parse_int(t, path, ln, what, **bounds)
 
     oc, op, oxy = [], [], []
     for o in range(n_obs):
         k = 3 + 4 * o
-        ci, pi = num(k, int), num(k + 1, int)
-        if not (0 <= ci < n_cam and 0 <= pi < n_pt):
-            raise ParseError(path, flat[k][0], f"observation {o} refers to camera {ci} / point {pi} (file has {n_cam} / {n_pt})")
-        oc.append(ci); op.append(pi); oxy.append((num(k + 2), num(k + 3)))
+        what = f"observation {o} 'camera point x y'"
+        ci, pi = num(k, what, int, low=0, high=n_cam - 1), num(k + 1, what, int, low=0, high=n_pt - 1)
+        oc.append(ci); op.append(pi); oxy.append((num(k + 2, what), num(k + 3, what)))
     base = 3 + 4 * n_obs
-    cams = []
+    cams, cam_lines = [], []
     for c in range(n_cam):
-        v = [num(base + 9 * c + j) for j in range(9)]
+        v = [num(base + 9 * c + j, f"camera {c} 'rx ry rz tx ty tz f k1 k2'") for j in range(9)]
+        f_line, R_line = flat[base + 9 * c + 6][0], flat[base + 9 * c + 2][0]
         R = _rot.get("axis-angle").matrix(np.array(v[:3]))  # Rodrigues vector, as in ceres' AngleAxisRotatePoint
-        cams.append(BundlerCamera(v[6], v[7], v[8], R, np.array(v[3:6])))
+        cam = BundlerCamera(v[6], v[7], v[8], R, np.array(v[3:6]))
+        _check_camera(cam, c, path, f_line, R_line)
+        cams.append(cam)
+        cam_lines.append(f_line)
+    for o, ci in enumerate(oc):
+        if not cams[ci].registered:
+            raise ParseError(path, flat[3 + 4 * o][0], f"observation {o} refers to unregistered camera {ci} (f = 0)")
     base += 9 * n_cam
-    pts = np.array([[num(base + 3 * p + j) for j in range(3)] for p in range(n_pt)]).reshape(-1, 3)
+    pts = np.array([[num(base + 3 * p + j, f"point {p} 'X Y Z'") for j in range(3)] for p in range(n_pt)]).reshape(-1, 3)
     return BundlerModel(cams, pts, np.zeros((n_pt, 3), np.uint8), np.array(oc, dtype=np.int64),
-                        np.array(op, dtype=np.int64), np.full(n_obs, -1, np.int64), np.array(oxy).reshape(-1, 2))
+                        np.array(op, dtype=np.int64), np.full(n_obs, -1, np.int64), np.array(oxy).reshape(-1, 2),
+                        str(path), cam_lines)
 
 
 def bundler_residuals(model: BundlerModel) -> np.ndarray:
@@ -256,19 +267,27 @@ def scene_from_bundler(model: BundlerModel, *, pixel_size: float, width: int, he
     new_index[keep] = np.arange(len(keep))
     cams = []
     for i in keep:
-        c = model.cameras[i]
-        if c.f < 0:
-            raise ValueError(f"Bundler camera {i} has f = {c.f!r} < 0")
-        dist = OpenCVDistortion(k1=c.k1, k2=c.k2)
-        interior = Interior(c.f * pixel_size, 0.0, 0.0, pixel_size=pixel_size, width=width, height=height,
-                            distortion=None if dist.is_zero() else dist)
-        R_world_from_cam = c.R.T  # Bundler's camera frame is the PG frame: no axis flip
-        kw = {"gimbal_lock": "kappa-zero"} if system in ("phi-omega-kappa", "omega-phi-kappa") else {}
-        exterior = Exterior.from_matrix(-c.R.T @ c.t, R_world_from_cam, system, **kw)  # same R at gimbal lock
-        cams.append(Camera(interior, exterior))
+        try:
+            cams.append(_camera_from_bundler(model.cameras[i], i, pixel_size, width, height, system))
+        except ValueError as exc:
+            if model.source is None or len(model.camera_lines) != n:
+                raise
+            raise ParseError(model.source, model.camera_lines[i], str(exc)) from None
     oc = new_index[model.obs_camera]
     return Scene([names[i] for i in keep], cams, model.points, model.colors, oc, model.obs_point,
                  model.obs_xy * pixel_size)
+
+
+def _camera_from_bundler(c: BundlerCamera, i: int, pixel_size, width, height, system: str) -> Camera:
+    if c.f < 0:
+        raise ValueError(f"Bundler camera {i} has f = {c.f!r} < 0")
+    dist = OpenCVDistortion(k1=c.k1, k2=c.k2)
+    interior = Interior(c.f * pixel_size, 0.0, 0.0, pixel_size=pixel_size, width=width, height=height,
+                        distortion=None if dist.is_zero() else dist)
+    R_world_from_cam = c.R.T  # Bundler's camera frame is the PG frame: no axis flip
+    kw = {"gimbal_lock": "kappa-zero"} if system in ("phi-omega-kappa", "omega-phi-kappa") else {}
+    exterior = Exterior.from_matrix(-c.R.T @ c.t, R_world_from_cam, system, **kw)  # same R at gimbal lock
+    return Camera(interior, exterior)
 
 
 def bundler_from_scene(scene: Scene) -> BundlerModel:
@@ -300,7 +319,10 @@ def bundler_from_scene(scene: Scene) -> BundlerModel:
 
 
 def _g(v: float) -> str:
-    return repr(float(v))
+    v = float(v)
+    if not np.isfinite(v):  # a reader refuses it, so a writer must not produce it
+        raise ValueError(f"Bundler cannot hold the non-finite value {v!r}")
+    return repr(v)
 
 
 def write_bundler(path, model: BundlerModel) -> None:

@@ -36,6 +36,7 @@ from .. import rotations as _rot
 from ..camera import Camera, Exterior, Interior
 from ..distortion import distortion_from_dict
 from . import ParseError, Scene, atomic_write_text
+from ._json import JSONDocument
 
 __all__ = ["write_camera_json", "read_camera_json", "read_interior_json", "write_interior_json",
            "interior_to_dict", "interior_from_dict", "CONVENTIONS"]
@@ -101,61 +102,140 @@ def write_camera_json(path, scene: Scene, *, system: str | None = None, world: s
     atomic_write_text(path, _dumps(doc))
 
 
-def _load(path: Path, want: str) -> dict:
+def _load(path: Path, want: str) -> JSONDocument:
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
     try:
-        doc = json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(f"{c} is not allowed")))
-    except json.JSONDecodeError as exc:
-        raise ParseError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
-    except ValueError as exc:
-        raise ParseError(path, None, f"not valid camera JSON: {exc}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ParseError(path, line, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    jd = JSONDocument(path, text)
+    doc = jd.root
     if not isinstance(doc, dict) or doc.get("format") != want:
-        raise ParseError(path, None, f"not a {want!r} file (its 'format' is {doc.get('format') if isinstance(doc, dict) else None!r})")
-    if doc.get("version") != VERSION:
-        raise ParseError(path, None, f"unsupported {want} version {doc.get('version')!r}; this reader knows {VERSION}")
+        raise ParseError(path, (jd.line(doc, "format") or jd.line(doc)) if isinstance(doc, dict) else 1,
+                         f"not a {want!r} file (its 'format' is {doc.get('format') if isinstance(doc, dict) else None!r})")
+    if doc.get("version") != VERSION or isinstance(doc.get("version"), bool):
+        raise ParseError(path, jd.line(doc, "version") or jd.line(doc),
+                         f"unsupported {want} version {doc.get('version')!r}; this reader knows {VERSION}")
     conv = doc.get("conventions")
     if conv is not None and conv != CONVENTIONS:
-        raise ParseError(path, None, "the file states conventions different from this project's "
+        raise ParseError(path, jd.line(doc, "conventions"), "the file states conventions different from this project's "
                          f"({json.dumps(conv)[:200]}); refusing to reinterpret it")
-    return doc
+    return jd
+
+
+class _Fields:
+    """Typed access to a parsed document; every refusal names ``file:line`` of the value."""
+
+    def __init__(self, jd: JSONDocument):
+        self.jd, self.path = jd, jd.path
+
+    def fail(self, container, key, message: str):
+        line = self.jd.line(container, key) if key is not None else None
+        raise ParseError(self.path, line or self.jd.line(container), message)
+
+    def numbers(self, container, key, what: str, n: int | None = None) -> list[float]:
+        value = container[key]
+        if not isinstance(value, list) or (n is not None and len(value) != n):
+            self.fail(container, key, f"{what} must be a list of {n if n is not None else 'some'} numbers, got {_short(value)}")
+        for j, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                self.fail(value, j, f"{what}[{j}] must be a number, got {_short(v)}")
+        return [float(v) for v in value]
+
+    def integers(self, container, key, what: str, n: int, low: int, high: int) -> list[int]:
+        value = container[key]
+        if not isinstance(value, list) or len(value) != n:
+            self.fail(container, key, f"{what} must be a list of {n} integers, got {_short(value)}")
+        for j, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high:
+                self.fail(value, j, f"{what}[{j}] must be an integer in [{low}, {high}], got {_short(v)}")
+        return list(value)
+
+    def rows(self, doc, key: str):
+        value = doc.get(key, [])
+        if not isinstance(value, list):
+            self.fail(doc, key, f"'{key}' must be a list, got {_short(value)}")
+        return value
+
+    def interior(self, c, where: str) -> Interior:
+        d = c["interior"]
+        if isinstance(d, dict):
+            for k in _INTERIOR_KEYS[:-1]:
+                v = d.get(k)
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                    self.fail(d, k, f"{where}: interior '{k}' must be a number, got {_short(v)}")
+        try:
+            return interior_from_dict(d, "interior")
+        except (TypeError, ValueError) as exc:
+            self.fail(c, "interior", f"{where}: {exc}")
+
+
+def _short(value) -> str:
+    return json.dumps(value)[:60] if not isinstance(value, (dict, list)) else type(value).__name__
 
 
 def read_camera_json(path) -> Scene:
     """Read camera JSON into a :class:`Scene`; the rotation system must be stated in the file."""
     path = Path(path)
-    doc = _load(path, FORMAT)
+    jd = _load(path, FORMAT)
+    doc, fields = jd.root, _Fields(jd)
     system = doc.get("system")
     if system is None:
-        raise ParseError(path, None, "no 'system' key: the rotation system of the cameras must be stated")
+        raise ParseError(path, jd.line(doc), "no 'system' key: the rotation system of the cameras must be stated")
     try:
         _rot.get(system)
     except (TypeError, ValueError) as exc:
-        raise ParseError(path, None, str(exc)) from None
+        fields.fail(doc, "system", str(exc))
     if not isinstance(doc.get("cameras"), list):
-        raise ParseError(path, None, "'cameras' must be a list")
+        raise ParseError(path, jd.line(doc, "cameras") or jd.line(doc), "'cameras' must be a list")
     names, cams = [], []
     for k, c in enumerate(doc["cameras"]):
         where = f"camera {k}"
+        if not isinstance(c, dict) or set(c) != {"name", "interior", "exterior"}:
+            fields.fail(doc["cameras"], k, f"{where}: needs exactly the keys 'name', 'interior', 'exterior'")
+        if not isinstance(c["name"], str):
+            fields.fail(c, "name", f"{where}: 'name' must be a string, got {_short(c['name'])}")
+        where = f"camera {k} ({c['name']!r})"
+        e = c["exterior"]
+        if not isinstance(e, dict) or set(e) != {"position", "rotation"}:
+            fields.fail(c, "exterior", f"{where}: exterior needs exactly the keys 'position', 'rotation'")
+        position = fields.numbers(e, "position", f"{where}: exterior position", 3)
+        rotation = fields.numbers(e, "rotation", f"{where}: exterior rotation")
+        interior = fields.interior(c, where)
         try:
-            if not isinstance(c, dict) or set(c) != {"name", "interior", "exterior"}:
-                raise ValueError("needs exactly the keys 'name', 'interior', 'exterior'")
-            where = f"camera {k} ({c['name']!r})"
-            e = c["exterior"]
-            if not isinstance(e, dict) or set(e) != {"position", "rotation"}:
-                raise ValueError("exterior needs exactly the keys 'position', 'rotation'")
-            cams.append(Camera(interior_from_dict(c["interior"], "interior"), Exterior(e["position"], e["rotation"], system)))
-            names.append(c["name"])
+            cams.append(Camera(interior, Exterior(position, rotation, system)))
         except (TypeError, ValueError) as exc:
-            raise ParseError(path, None, f"{where}: {exc}") from None
+            fields.fail(c, "exterior", f"{where}: {exc}")
+        names.append(c["name"])
+    pts_rows, col_rows = fields.rows(doc, "points"), fields.rows(doc, "colors")
+    pts = [fields.numbers(pts_rows, p, f"point {p}", 3) for p in range(len(pts_rows))]
+    cols = [fields.integers(col_rows, p, f"colour {p}", 3, 0, 255) for p in range(len(col_rows))]
+    if cols and len(cols) != len(pts):
+        fields.fail(doc, "colors", f"{len(cols)} colours for {len(pts)} points")
+    obs_rows = fields.rows(doc, "observations")
+    obs_cam, obs_pt, obs_xy = [], [], []
+    for o, row in enumerate(obs_rows):
+        what = f"observation {o} [camera_index, point_index, x_mm, y_mm]"
+        if not isinstance(row, list) or len(row) != 4:
+            fields.fail(obs_rows, o, f"{what} must be a list of 4, got {_short(row)}")
+        for j, n in ((0, len(cams)), (1, len(pts))):
+            v = row[j]
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < n:
+                fields.fail(row, j, f"{what}: index {j} must be an integer in [0, {n - 1}], got {_short(v)}")
+        for j in (2, 3):
+            if isinstance(row[j], bool) or not isinstance(row[j], (int, float)):
+                fields.fail(row, j, f"{what}: coordinate {j} must be a number, got {_short(row[j])}")
+        obs_cam.append(row[0]); obs_pt.append(row[1])
+        obs_xy.append([float(row[2]), float(row[3])])
     try:
-        obs = np.asarray(doc.get("observations", []), dtype=np.float64).reshape(-1, 4)
-        pts = doc.get("points", [])
-        return Scene(names, cams, pts, doc.get("colors", []), obs[:, 0].astype(np.int64), obs[:, 1].astype(np.int64), obs[:, 2:])
+        return Scene(names, cams, np.array(pts).reshape(-1, 3), np.array(cols).reshape(-1, 3),
+                     np.array(obs_cam, np.int64), np.array(obs_pt, np.int64), np.array(obs_xy).reshape(-1, 2))
     except (TypeError, ValueError) as exc:
-        raise ParseError(path, None, f"points / observations: {exc}") from None
+        raise ParseError(path, jd.line(doc), f"cameras / points / observations: {exc}") from None
 
 
 def write_interior_json(path, interior: Interior) -> None:
@@ -167,7 +247,7 @@ def read_interior_json(path) -> Interior:
     """An :class:`Interior` from an interior file, or from a camera file whose cameras share one interior."""
     path = Path(path)
     try:
-        doc = _load(path, INTERIOR_FORMAT)
+        jd = _load(path, INTERIOR_FORMAT)
     except ParseError:
         scene = read_camera_json(path)
         distinct = []
@@ -177,7 +257,6 @@ def read_interior_json(path) -> Interior:
         if len(distinct) != 1:
             raise ParseError(path, None, f"the cameras have {len(distinct)} different interiors; give one interior") from None
         return distinct[0]
-    try:
-        return interior_from_dict(doc.get("interior"), "interior")
-    except ValueError as exc:
-        raise ParseError(path, None, str(exc)) from None
+    if "interior" not in jd.root:
+        raise ParseError(path, jd.line(jd.root), "no 'interior' key")
+    return _Fields(jd).interior(jd.root, "interior file")

@@ -42,7 +42,8 @@ import numpy as np
 
 from .. import rotations as _rot
 from ..camera import Camera, Exterior, Interior
-from . import ParseError, Scene, atomic_write_text
+from . import ParseError, Scene, atomic_write_text, frozen_copy
+from ._numbers import float_problem
 
 __all__ = ["OPKFormat", "OPKTable", "PRESETS", "ANGLE_UNITS", "read_opk", "write_opk", "format_for",
            "scene_from_opk", "opk_from_scene"]
@@ -139,8 +140,9 @@ class OPKTable:
 
     def __post_init__(self) -> None:
         self.names = [str(n) for n in self.names]
-        self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
-        self.angles = np.asarray(self.angles, dtype=np.float64).reshape(-1, 3)
+        # copies, read-only: a table never shares memory with the caller's arrays
+        self.positions = frozen_copy(self.positions, np.float64, (-1, 3))
+        self.angles = frozen_copy(self.angles, np.float64, (-1, 3))
         if not (len(self.names) == len(self.positions) == len(self.angles)):
             raise ValueError("OPKTable names, positions and angles differ in length")
         if self.system not in OPK_SYSTEMS:
@@ -210,12 +212,10 @@ def read_opk(path, fmt: OPKFormat) -> OPKTable:
         vals = {}
         for c in _POSITION + _ANGLES:
             s = fields[col[c]]
-            try:
-                v = float(s)
-            except ValueError:
-                raise ParseError(path, lineno, f"column {c!r} is not a number: {s!r}") from None
-            if not math.isfinite(v):
-                raise ParseError(path, lineno, f"column {c!r} is not finite: {s!r}")
+            problem = float_problem(s)
+            if problem is not None:
+                raise ParseError(path, lineno, f"column {c!r} is {problem}")
+            v = float(s)
             if c in _ANGLES and abs(v) > limit:
                 raise ParseError(path, lineno, f"{c} = {s} is out of range [-{limit:g}, {limit:g}] for unit {fmt.angle_unit!r}")
             vals[c] = v
