@@ -9,6 +9,10 @@ Cameras go through :func:`conventions.to_colmap` / :func:`conventions.from_colma
 read too). pycolmap 4 models also hold rigs and frames: one trivial rig per camera and one frame
 per image are written, which COLMAP 3.12+ and pycolmap open.
 
+Every file of a model is parsed and cross-checked first (:mod:`._colmap_files`), so a truncated
+binary file or a text file that pycolmap would read with data missing is refused naming the file
+(and the line, for text).
+
 3D points keep their colour and track; each observation becomes a 2D point of its image, in
 COLMAP pixels, linked to its 3D point.
 
@@ -25,6 +29,7 @@ import numpy as np
 
 from ..adapters.colmap import from_colmap, to_colmap
 from . import ParseError, Scene, atomic_directory
+from ._colmap_files import check_model
 
 if TYPE_CHECKING:
     import pycolmap
@@ -55,6 +60,7 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
     unregistered images (no pose) are skipped.
     """
     fmt = model_format(path)
+    check_model(Path(path), fmt)  # before pycolmap, which trusts counts and skips what it cannot read
     import pycolmap
 
     try:
