@@ -124,3 +124,14 @@ def test_unmodified_models_still_read_the_same(txt_model, bin_model, balb):
     for m in (txt_model, bin_model):
         s = read_colmap(m, pixel_size=balb[2].cameras[0].interior.pixel_size, system="omega-phi-kappa")
         assert (len(s), s.n_points, s.n_observations) == (5, 544, 1417)
+
+
+@pytest.mark.parametrize("name, match", [
+    ("rigs.txt", r"frames.txt:4: frame 1 names rig 1, which rigs.txt lacks"),
+    ("frames.txt", r"images.txt:5: image 1 belongs to no frame of frames.txt"),
+])
+def test_rigs_and_frames_are_cross_checked(tmp_path, txt_model, name, match):
+    """Found by the fuzz suite: pycolmap refused these with no file or line ('unordered_map::at')."""
+    m = _txt_copy(tmp_path, txt_model, name, lambda L: [ln for ln in L if ln.startswith("#")])
+    with pytest.raises(ParseError, match=match):
+        read_colmap(m, pixel_size=0.01)

@@ -131,7 +131,7 @@ def test_json_null_and_overflow_are_refused_with_file_line(tmp_path):
 
 def test_undecodable_bal_and_json_are_parse_errors(tmp_path):
     (tmp_path / "p.txt").write_bytes(BAL_TEXT.encode() + b"\xff\xfe\n")
-    with pytest.raises(ParseError, match="p.txt.*not a text file"):
+    with pytest.raises(ParseError, match=r"p.txt:15: not a UTF-8 text file"):
         read_bal(tmp_path / "p.txt")
     p = _json_scene(tmp_path)
     p.write_bytes(p.read_bytes().replace(b'"a"', b'"\xff"', 1))

@@ -42,6 +42,19 @@ class ParseError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
+def read_text(path: Path, encoding: str = "utf-8") -> str:
+    """A text file's content; :class:`ParseError` at the line of the first byte that does not decode."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ParseError(path, line, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+
+
 def frozen_copy(values, dtype, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only copy of ``values`` as ``dtype`` reshaped to ``shape``."""
     a = np.array(values, dtype=dtype, copy=True).reshape(shape)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import ParseError
+from . import ParseError, read_text
 from ._numbers import parse_float, parse_int
 
 __all__ = ["check_model"]
@@ -52,11 +52,12 @@ def _models() -> dict:
 class _Model:
     """What the cross-checks need, with where each record is (``(path, line)``)."""
 
-    cameras: dict = field(default_factory=dict)   # id -> where
+    cameras: dict = field(default_factory=dict)   # id -> where (path, line)
     images: dict = field(default_factory=dict)    # id -> (camera_id, point3D_ids array, where, where of the 2D points)
     points: dict = field(default_factory=dict)    # id -> (image_ids array, point2D_idx array, where)
     rigs: dict = field(default_factory=dict)      # id -> (camera ids, where)
-    frames: dict = field(default_factory=dict)    # id -> (rig_id, image ids, where)
+    frames: dict = field(default_factory=dict)    # id -> (rig_id, {image id: camera id}, where)
+    has_rigs: bool = False
 
     def add(self, table: dict, key: int, value, where, what: str) -> None:
         if key in table:
@@ -64,8 +65,11 @@ class _Model:
         table[key] = value
 
 
-def check_model(folder: Path, fmt: str) -> None:
-    """Parse every file of the model in ``folder`` (``"text"`` or ``"binary"``); raise on any defect."""
+def check_model(folder: Path, fmt: str) -> _Model:
+    """Parse every file of the model in ``folder`` (``"text"`` or ``"binary"``); raise on any defect.
+
+    Returns where each record is (``model.cameras[camera_id]`` is ``(file, line)``).
+    """
     ext = ".txt" if fmt == "text" else ".bin"
     model = _Model()
     readers = _TEXT if fmt == "text" else _BINARY
@@ -73,7 +77,10 @@ def check_model(folder: Path, fmt: str) -> None:
         path = folder / (name + ext)
         if path.exists():
             readers[name](path, model)
+    # pycolmap reads a model with a rigs or frames file as one whose every image is in a frame
+    model.has_rigs = (folder / f"rigs{ext}").exists() or (folder / f"frames{ext}").exists()
     _cross_check(model, folder, ext)
+    return model
 
 
 # -- cross references ---------------------------------------------------------------------------
@@ -84,16 +91,24 @@ def _cross_check(m: _Model, folder: Path, ext: str) -> None:
         for cid in camera_ids:
             if cid not in m.cameras:
                 raise ParseError(*where, f"rig {rig_id} names camera {cid}, which cameras{ext} lacks")
-    in_frame: set[int] = set()
-    for frame_id, (rig_id, image_ids, where) in m.frames.items():
-        if m.rigs and rig_id not in m.rigs:
+    in_frame: dict[int, tuple[int, int]] = {}  # image id -> (frame id, camera id the frame gives it)
+    for frame_id, (rig_id, images, where) in m.frames.items():
+        if rig_id not in m.rigs:
             raise ParseError(*where, f"frame {frame_id} names rig {rig_id}, which rigs{ext} lacks")
-        in_frame.update(image_ids)
+        for image_id, camera_id in images.items():
+            if camera_id not in m.rigs[rig_id][0]:
+                raise ParseError(*where, f"frame {frame_id}: camera {camera_id} is not a sensor of rig {rig_id}")
+            if image_id in in_frame:
+                raise ParseError(*where, f"frame {frame_id}: image {image_id} is in frame {in_frame[image_id][0]} too")
+            in_frame[image_id] = (frame_id, camera_id)
     for image_id, (camera_id, _, where, _) in m.images.items():
         if camera_id not in m.cameras:
             raise ParseError(*where, f"image {image_id} names camera {camera_id}, which cameras{ext} lacks")
-        if m.frames and image_id not in in_frame:
+        if m.has_rigs and image_id not in in_frame:
             raise ParseError(*where, f"image {image_id} belongs to no frame of frames{ext}")
+        if m.has_rigs and in_frame[image_id][1] != camera_id:
+            raise ParseError(*where, f"image {image_id} has camera {camera_id}, its frame {in_frame[image_id][0]} "
+                             f"says camera {in_frame[image_id][1]}")
     tracked: set[tuple[int, int]] = set()
     for point_id, (image_ids, idx, where) in m.points.items():
         for image_id, k in zip(image_ids.tolist(), idx.tolist()):
@@ -124,14 +139,7 @@ def _id_text(pid: int) -> str:
 # -- text ---------------------------------------------------------------------------------------
 
 def _text_lines(path: Path) -> list[str]:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        return raw.decode("utf-8").split("\n")
-    except UnicodeDecodeError as exc:
-        raise ParseError(path, raw[:exc.start].count(b"\n") + 1, f"not a UTF-8 text file ({exc.reason})") from None
+    return read_text(path).split("\n")
 
 
 def _declared(lines: list[str], what: str) -> tuple[int, int] | None:
@@ -175,7 +183,7 @@ def _text_cameras(path: Path, m: _Model) -> None:
                              "(pycolmap cannot read this text model)")
         for t in toks[4:]:
             parse_float(t, path, ln, what + " PARAMS")
-        m.add(m.cameras, cid, (str(path), ln), (path, ln), "camera")
+        m.add(m.cameras, cid, (path, ln), (path, ln), "camera")
     _check_count(path, lines, "cameras", len(m.cameras))
 
 
@@ -280,12 +288,14 @@ def _text_frames(path: Path, m: _Model) -> None:
         n = parse_int(toks[9], path, ln, what + " NUM_DATA_IDS", low=0, high=_U32)
         if len(toks) != 10 + 3 * n:
             raise ParseError(path, ln, f"{what}: declares {n} data ids = {10 + 3 * n} fields, got {len(toks)}")
-        images = []
+        images = {}
         for k in range(n):
-            typ, _ = _sensor(toks[10 + 3 * k], toks[11 + 3 * k], path, ln, what)
+            typ, sensor_id = _sensor(toks[10 + 3 * k], toks[11 + 3 * k], path, ln, what)
             data_id = parse_int(toks[12 + 3 * k], path, ln, what + " DATA_ID", low=0, high=_U64)
             if typ == 0:
-                images.append(data_id)
+                if data_id in images:
+                    raise ParseError(path, ln, f"frame {frame_id}: image {data_id} listed twice")
+                images[data_id] = sensor_id
         m.add(m.frames, frame_id, (rig_id, images, (path, ln)), (path, ln), "frame")
     _check_count(path, lines, "frames", len(m.frames))
 
@@ -346,7 +356,7 @@ def _bin_cameras(path: Path, m: _Model) -> None:
         if model_id not in by_id:
             raise ParseError(path, None, f"camera {cid}: unknown camera model id {model_id}")
         b.doubles(by_id[model_id][1], f"camera {cid} ({by_id[model_id][0]}) parameters")
-        m.add(m.cameras, cid, (str(path), None), (path, None), "camera")
+        m.add(m.cameras, cid, (path, None), (path, None), "camera")
     b.end()
 
 
@@ -415,7 +425,11 @@ def _bin_frames(path: Path, m: _Model) -> None:
         ids = b.records(data_id, n, f"frame {frame_id} data ids")
         if n and not np.all(np.isin(ids["type"], list(_SENSOR_TYPES.values()))):
             raise ParseError(path, None, f"frame {frame_id}: unknown sensor type in its data ids")
-        m.add(m.frames, frame_id, (rig_id, ids["data_id"][ids["type"] == 0].tolist(), (path, None)), (path, None), "frame")
+        cams = ids[ids["type"] == 0]
+        images = dict(zip(cams["data_id"].tolist(), cams["sensor_id"].tolist()))
+        if len(images) != len(cams):
+            raise ParseError(path, None, f"frame {frame_id}: an image is listed twice")
+        m.add(m.frames, frame_id, (rig_id, images, (path, None)), (path, None), "frame")
     b.end()
 
 

@@ -32,7 +32,7 @@ from .. import rotations as _rot
 from ..camera import Camera, Exterior, Interior
 from ..distortion import NotRepresentableError, OpenCVDistortion
 from ..adapters.opencv import opencv_distortion
-from . import ParseError, Scene, atomic_write_text
+from . import ParseError, Scene, atomic_write_text, read_text
 from ._numbers import parse_float, parse_int
 
 __all__ = ["BundlerCamera", "BundlerModel", "read_bundler", "write_bundler", "read_bal",
@@ -80,12 +80,7 @@ class _Lines:
     """Line reader that reports ``file:line`` in its errors."""
 
     def __init__(self, path: Path):
-        try:
-            self.lines = path.read_text(encoding="utf-8").splitlines()
-        except OSError as exc:
-            raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
-        except UnicodeDecodeError as exc:
-            raise ParseError(path, None, f"not a text file ({exc.reason})") from None
+        self.lines = read_text(path).splitlines()
         self.path, self.i = path, 0
 
     def next(self, what: str) -> tuple[int, list[str]]:
@@ -186,12 +181,7 @@ def read_bal(path) -> BundlerModel:
     per point 3 numbers.
     """
     path = Path(path)
-    try:
-        toks_lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ParseError(path, None, f"not a text file ({exc.reason})") from None
+    toks_lines = read_text(path).splitlines()
     # flatten to (line, token) so errors still name a line
     flat = [(i + 1, t) for i, line in enumerate(toks_lines) for t in line.split()]
     if len(flat) < 3:

@@ -35,7 +35,7 @@ import numpy as np
 from .. import rotations as _rot
 from ..camera import Camera, Exterior, Interior
 from ..distortion import distortion_from_dict
-from . import ParseError, Scene, atomic_write_text
+from . import ParseError, Scene, atomic_write_text, read_text
 from ._json import JSONDocument
 
 __all__ = ["write_camera_json", "read_camera_json", "read_interior_json", "write_interior_json",
@@ -103,16 +103,7 @@ def write_camera_json(path, scene: Scene, *, system: str | None = None, world: s
 
 
 def _load(path: Path, want: str) -> JSONDocument:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ParseError(path, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
-        raise ParseError(path, line, f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    jd = JSONDocument(path, text)
+    jd = JSONDocument(path, read_text(path))
     doc = jd.root
     if not isinstance(doc, dict) or doc.get("format") != want:
         raise ParseError(path, (jd.line(doc, "format") or jd.line(doc)) if isinstance(doc, dict) else 1,

@@ -60,7 +60,7 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
     unregistered images (no pose) are skipped.
     """
     fmt = model_format(path)
-    check_model(Path(path), fmt)  # before pycolmap, which trusts counts and skips what it cannot read
+    checked = check_model(Path(path), fmt)  # before pycolmap, which trusts counts and skips what it cannot read
     import pycolmap
 
     try:
@@ -68,7 +68,18 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
         (rec.read_text if fmt == "text" else rec.read_binary)(str(path))
     except Exception as exc:  # pycolmap raises RuntimeError / ValueError with COLMAP's own message
         raise ParseError(path, None, f"pycolmap cannot read this {fmt} model: {exc}") from None
-    return scene_from_reconstruction(rec, pixel_size=pixel_size, system=system, source=str(path))
+    try:
+        return scene_from_reconstruction(rec, pixel_size=pixel_size, system=system, source=str(path))
+    except _CameraError as exc:  # name the line of the camera in cameras.txt (or cameras.bin)
+        raise ParseError(*checked.cameras.get(exc.camera_id, (path, None)), str(exc.message)) from None
+
+
+class _CameraError(ParseError):
+    """A camera of the model this project cannot take; ``read_colmap`` adds its file and line."""
+
+    def __init__(self, source, camera_id: int, message: str):
+        super().__init__(source, None, message)
+        self.camera_id, self.message = camera_id, message
 
 
 def scene_from_reconstruction(rec: pycolmap.Reconstruction, *, pixel_size: float, system: str = "phi-omega-kappa",
@@ -82,7 +93,7 @@ def scene_from_reconstruction(rec: pycolmap.Reconstruction, *, pixel_size: float
         try:
             cam = from_colmap(rec.cameras[im.camera_id], im.cam_from_world(), pixel_size=pixel_size, system=system)
         except ValueError as exc:
-            raise ParseError(source, None, f"image {im.name!r} (camera {im.camera_id}): {exc}") from None
+            raise _CameraError(source, im.camera_id, f"image {im.name!r} (camera {im.camera_id}): {exc}") from None
         index[image_id] = len(cams)
         names.append(im.name)
         cams.append(cam)

@@ -42,7 +42,7 @@ import numpy as np
 
 from .. import rotations as _rot
 from ..camera import Camera, Exterior, Interior
-from . import ParseError, Scene, atomic_write_text, frozen_copy
+from . import ParseError, Scene, atomic_write_text, frozen_copy, read_text
 from ._numbers import float_problem
 
 __all__ = ["OPKFormat", "OPKTable", "PRESETS", "ANGLE_UNITS", "read_opk", "write_opk", "format_for",
@@ -174,12 +174,7 @@ def read_opk(path, fmt: OPKFormat) -> OPKTable:
     if not isinstance(fmt, OPKFormat):
         raise TypeError(f"fmt must be an OPKFormat (see format_for), got {type(fmt).__name__}")
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise ParseError(path, None, f"cannot read OPK table: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ParseError(path, None, f"not a UTF-8 text file ({exc.reason})") from None
+    text = read_text(path, "utf-8-sig")
     lo, limit = ANGLE_UNITS[fmt.angle_unit]
     col = {c: i for i, c in enumerate(fmt.columns)}
     order = fmt.angle_columns
