@@ -132,6 +132,6 @@ def test_unmodified_models_still_read_the_same(txt_model, bin_model, balb):
 ])
 def test_rigs_and_frames_are_cross_checked(tmp_path, txt_model, name, match):
     """Found by the fuzz suite: pycolmap refused these with no file or line ('unordered_map::at')."""
-    m = _txt_copy(tmp_path, txt_model, name, lambda L: [ln for ln in L if ln.startswith("#")])
+    m = _txt_copy(tmp_path, txt_model, name, lambda L: [ln for ln in L if ln.startswith("#") and "Number of" not in ln])
     with pytest.raises(ParseError, match=match):
         read_colmap(m, pixel_size=0.01)
