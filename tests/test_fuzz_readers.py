@@ -40,8 +40,6 @@ from pathlib import Path
 import pytest
 
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
-if not REALDATA.is_dir():
-    REALDATA = Path("/work/shared/realdata")
 DEEP = os.environ.get("CONVENTIONS_FUZZ", "") == "deep"
 PER_READER = int(os.environ.get("CONVENTIONS_FUZZ_N", 1700 if DEEP else 60))
 RNG_SEED = int(os.environ.get("CONVENTIONS_FUZZ_SEED", 0))
@@ -153,10 +151,15 @@ def seeds(tmp_path_factory):
     return _write_seeds(tmp_path_factory.mktemp("seeds"))
 
 
+def test_real_exports_are_among_the_seeds(seeds):
+    if not REALDATA.is_dir():
+        pytest.skip(f"{REALDATA} is absent: the readers are fuzzed on the project's own files only")
+    labels = {reader: [label for label, _, _ in items if label.startswith("realdata")] for reader, items in seeds.items()}
+    assert all(labels[r] for r in ("opk", "bundler", "colmap_text", "colmap_binary")), labels
+
+
 @pytest.mark.parametrize("reader", READERS)
 def test_reader_survives_mutations(reader, seeds, tmp_path):
-    if not REALDATA.is_dir():
-        print(f"note: {REALDATA} is absent; fuzzing synthetic seeds only")
     summary = _run_worker(reader, seeds[reader], PER_READER, tmp_path)
     print(f"\nfuzz {reader}: {summary['run']} mutations, outcomes {summary['outcomes']}, "
           f"slowest {summary['slowest_s']:.2f} s, peak RSS growth {summary['peak_growth_mb']:.0f} MB")
@@ -319,7 +322,7 @@ def _check_read(reader: str, result, opts: dict, scratch: Path) -> str | None:
 def _judge_error(reader: str, exc, files: list[str]) -> str | None:
     """Why a ParseError message is not acceptable (``None`` when it names file:line or file + what)."""
     msg = str(exc)
-    if "pycolmap cannot read" in msg:  # pycolmap refused what the project's checks let through
+    if msg.startswith(f"{files[-1]}: pycolmap cannot read"):  # pycolmap refused what the checks let through
         return f"unchecked defect, refused by pycolmap only: {msg[:300]}"
     if not any(msg.startswith(f) for f in files):
         return f"ParseError does not start with the file name: {msg[:200]}"

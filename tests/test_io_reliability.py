@@ -244,3 +244,14 @@ def test_temporaries_are_named_for_the_project_and_stale_ones_cleaned(tmp_path, 
     assert target.read_text() == "x\n"
     assert seen and seen[0].startswith(f".conventions-tmp-out.txt.{os.getpid()}."), seen
     assert not stale_file.exists() and not stale_dir.exists() and live.exists() and other.exists()
+
+
+def test_bundler_key_beyond_int64_is_a_parse_error(tmp_path, balb):
+    """Found by the deep fuzz run: a 20-digit key raised OverflowError building the key array."""
+    L = _bundler_lines(balb)
+    views = L[29].split()
+    views[2] = "18446744073709551616"  # key of the first view
+    L[29] = " ".join(views)
+    (tmp_path / "b.out").write_text("\n".join(L) + "\n")
+    with pytest.raises(ParseError, match=r"b.out:30: point 0 .*18446744073709551616 is outside"):
+        read_bundler(tmp_path / "b.out")

@@ -71,7 +71,7 @@ class BundlerModel:
     obs_point: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     obs_key: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     obs_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    #: the file read, and the line of each camera's last number, so conversion errors name them
+    #: the file read, and the line of each camera's f, so conversion errors can name them
     source: str | None = None
     camera_lines: list[int] = field(default_factory=list)
 
@@ -143,7 +143,7 @@ def read_bundler(path) -> BundlerModel:
         for v in range(nv):
             a = toks[1 + 4 * v: 5 + 4 * v]
             vw = f"{what}: view {v} ('camera key x y')"
-            ci, key = parse_int(a[0], path, lv, vw), parse_int(a[1], path, lv, vw)
+            ci, key = parse_int(a[0], path, lv, vw), parse_int(a[1], path, lv, vw, low=-(2**63), high=2**63 - 1)
             x, y = parse_float(a[2], path, lv, vw), parse_float(a[3], path, lv, vw)
             if not (0 <= ci < n_cam):
                 raise ParseError(path, lv, f"{what}: view {v} refers to camera {ci}, the file has {n_cam}")
