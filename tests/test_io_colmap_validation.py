@@ -135,3 +135,14 @@ def test_rigs_and_frames_are_cross_checked(tmp_path, txt_model, name, match):
     m = _txt_copy(tmp_path, txt_model, name, lambda L: [ln for ln in L if ln.startswith("#") and "Number of" not in ln])
     with pytest.raises(ParseError, match=match):
         read_colmap(m, pixel_size=0.01)
+
+
+def test_binary_image_name_that_is_not_utf8_is_a_parse_error(tmp_path, bin_model):
+    """Found by the deep fuzz run: pycolmap's name raised UnicodeDecodeError."""
+    m = tmp_path / "m"
+    shutil.copytree(bin_model, m)
+    data = (m / "images.bin").read_bytes()
+    k = data.index(b".jpg") if b".jpg" in data else data.index(b"\0", 8 + 4 + 56 + 4) - 1
+    (m / "images.bin").write_bytes(data[:k] + b"\xa0" + data[k + 1:])
+    with pytest.raises(ParseError, match=r"images.bin: image 1: its name .* is not UTF-8"):
+        read_colmap(m, pixel_size=0.01)

@@ -369,7 +369,11 @@ def _bin_images(path: Path, m: _Model) -> None:
         end = b.data.find(b"\0", b.pos)
         if end < 0:
             raise ParseError(path, None, f"image {image_id}: its name has no terminating NUL byte (truncated?)")
-        b.take(end + 1 - b.pos, f"image {image_id} name")
+        name = bytes(b.take(end + 1 - b.pos, f"image {image_id} name"))[:-1]
+        try:
+            name.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParseError(path, None, f"image {image_id}: its name {name[:40]!r} is not UTF-8 ({exc.reason})") from None
         n = b.count(f"2D points of image {image_id}", _POINT2D.itemsize)
         pts = b.records(_POINT2D, n, f"image {image_id} 2D points")
         if n and not np.all(np.isfinite(pts["x"]) & np.isfinite(pts["y"])):

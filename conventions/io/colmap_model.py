@@ -68,6 +68,10 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
         (rec.read_text if fmt == "text" else rec.read_binary)(str(path))
     except Exception as exc:  # pycolmap raises RuntimeError / ValueError with COLMAP's own message
         raise ParseError(path, None, f"pycolmap cannot read this {fmt} model: {exc}") from None
+    held = (len(checked.cameras), len(checked.images), len(checked.points), sum(len(t[0]) for t in checked.points.values()))
+    got = (len(rec.cameras), len(rec.images), len(rec.points3D), sum(len(p.track.elements) for p in rec.points3D.values()))
+    if got != held:  # pycolmap dropped or invented records the checks counted
+        raise ParseError(path, None, f"pycolmap read (cameras, images, points, track elements) = {got}; the files hold {held}")
     try:
         return scene_from_reconstruction(rec, pixel_size=pixel_size, system=system, source=str(path))
     except _CameraError as exc:  # name the line of the camera in cameras.txt (or cameras.bin)
