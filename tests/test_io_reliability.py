@@ -255,3 +255,13 @@ def test_bundler_key_beyond_int64_is_a_parse_error(tmp_path, balb):
     (tmp_path / "b.out").write_text("\n".join(L) + "\n")
     with pytest.raises(ParseError, match=r"b.out:30: point 0 .*18446744073709551616 is outside"):
         read_bundler(tmp_path / "b.out")
+
+
+def test_deeply_nested_json_is_a_parse_error_not_a_recursion_error(tmp_path):
+    p = tmp_path / "c.json"
+    p.write_text('{"format": "conventions.cameras",\n "points": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    with pytest.raises(ParseError, match=r"c.json:2: not valid JSON: nested deeper than 32 levels"):
+        read_camera_json(p)
+    p.write_text('{"format": "conventions.cameras", "version": 1, "version": 1}')
+    with pytest.raises(ParseError, match=r"c.json:1: not valid JSON: key 'version' repeats"):
+        read_camera_json(p)
