@@ -9,6 +9,10 @@ Cameras go through :func:`conventions.to_colmap` / :func:`conventions.from_colma
 read too). pycolmap 4 models also hold rigs and frames: one trivial rig per camera and one frame
 per image are written, which COLMAP 3.12+ and pycolmap open.
 
+Every file of a model is parsed and cross-checked first (:mod:`._colmap_files`), so a truncated
+binary file or a text file that pycolmap would read with data missing is refused naming the file
+(and the line, for text).
+
 3D points keep their colour and track; each observation becomes a 2D point of its image, in
 COLMAP pixels, linked to its 3D point.
 
@@ -25,6 +29,7 @@ import numpy as np
 
 from ..adapters.colmap import from_colmap, to_colmap
 from . import ParseError, Scene, atomic_directory
+from ._colmap_files import check_model
 
 if TYPE_CHECKING:
     import pycolmap
@@ -55,6 +60,7 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
     unregistered images (no pose) are skipped.
     """
     fmt = model_format(path)
+    checked = check_model(Path(path), fmt)  # before pycolmap, which trusts counts and skips what it cannot read
     import pycolmap
 
     try:
@@ -62,7 +68,22 @@ def read_colmap(path, *, pixel_size: float, system: str = "phi-omega-kappa") -> 
         (rec.read_text if fmt == "text" else rec.read_binary)(str(path))
     except Exception as exc:  # pycolmap raises RuntimeError / ValueError with COLMAP's own message
         raise ParseError(path, None, f"pycolmap cannot read this {fmt} model: {exc}") from None
-    return scene_from_reconstruction(rec, pixel_size=pixel_size, system=system, source=str(path))
+    held = (len(checked.cameras), len(checked.images), len(checked.points), sum(len(t[0]) for t in checked.points.values()))
+    got = (len(rec.cameras), len(rec.images), len(rec.points3D), sum(len(p.track.elements) for p in rec.points3D.values()))
+    if got != held:  # pycolmap dropped or invented records the checks counted
+        raise ParseError(path, None, f"pycolmap read (cameras, images, points, track elements) = {got}; the files hold {held}")
+    try:
+        return scene_from_reconstruction(rec, pixel_size=pixel_size, system=system, source=str(path))
+    except _CameraError as exc:  # name the line of the camera in cameras.txt (or cameras.bin)
+        raise ParseError(*checked.cameras.get(exc.camera_id, (path, None)), str(exc.message)) from None
+
+
+class _CameraError(ParseError):
+    """A camera of the model this project cannot take; ``read_colmap`` adds its file and line."""
+
+    def __init__(self, source, camera_id: int, message: str):
+        super().__init__(source, None, message)
+        self.camera_id, self.message = camera_id, message
 
 
 def scene_from_reconstruction(rec: pycolmap.Reconstruction, *, pixel_size: float, system: str = "phi-omega-kappa",
@@ -76,7 +97,7 @@ def scene_from_reconstruction(rec: pycolmap.Reconstruction, *, pixel_size: float
         try:
             cam = from_colmap(rec.cameras[im.camera_id], im.cam_from_world(), pixel_size=pixel_size, system=system)
         except ValueError as exc:
-            raise ParseError(source, None, f"image {im.name!r} (camera {im.camera_id}): {exc}") from None
+            raise _CameraError(source, im.camera_id, f"image {im.name!r} (camera {im.camera_id}): {exc}") from None
         index[image_id] = len(cams)
         names.append(im.name)
         cams.append(cam)
