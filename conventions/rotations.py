@@ -109,39 +109,44 @@ def skew(v) -> np.ndarray:
     )
 
 
-def _elementary(angle, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Active rotation about ``axis`` and its derivative with respect to the angle."""
-    a = np.asarray(angle, dtype=np.float64)
+def _axis_basis() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``E, Cc, Ss`` (3, 3, 3): the active rotation about axis ``a`` is ``E[a] + cos t Cc[a] + sin t Ss[a]``."""
+    E, Cc, Ss = np.zeros((3, 3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3, 3))
+    for axis, (i, j) in enumerate([(1, 2), (2, 0), (0, 1)]):
+        E[axis, axis, axis] = 1.0
+        Cc[axis, i, i] = Cc[axis, j, j] = 1.0
+        Ss[axis, i, j], Ss[axis, j, i] = -1.0, 1.0
+    return E, Cc, Ss
+
+
+_E, _COS, _SIN = _axis_basis()
+
+
+def _elementary(angle, axis: int, derivative: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+    """Active rotation about ``axis`` and (when ``derivative``) its derivative with respect to the angle.
+
+    ``R = E + cos t C + sin t S`` and ``dR/dt = -sin t C + cos t S`` with constant 0 / +-1
+    matrices: every entry is exactly ``1``, ``+-cos t``, ``+-sin t`` or zero, as written out.
+    """
+    a = np.asarray(angle, dtype=np.float64)[..., None, None]
     c, s = np.cos(a), np.sin(a)
-    o = np.ones_like(a)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    R = np.zeros(a.shape + (3, 3))
-    D = np.zeros(a.shape + (3, 3))
-    R[..., axis, axis] = o
-    R[..., i, i] = c
-    R[..., j, j] = c
-    R[..., i, j] = -s
-    R[..., j, i] = s
-    D[..., i, i] = -s
-    D[..., j, j] = -s
-    D[..., i, j] = -c
-    D[..., j, i] = c
-    return R, D
+    R = _E[axis] + c * _COS[axis] + s * _SIN[axis]
+    return R, (c * _SIN[axis] - s * _COS[axis]) if derivative else None
 
 
 def rx(a) -> np.ndarray:
     """Right-handed active rotation about x."""
-    return _elementary(a, 0)[0]
+    return _elementary(a, 0, False)[0]
 
 
 def ry(a) -> np.ndarray:
     """Right-handed active rotation about y."""
-    return _elementary(a, 1)[0]
+    return _elementary(a, 1, False)[0]
 
 
 def rz(a) -> np.ndarray:
     """Right-handed active rotation about z."""
-    return _elementary(a, 2)[0]
+    return _elementary(a, 2, False)[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -247,19 +252,45 @@ def _check_gimbal_mode(mode: str) -> None:
         raise ValueError(f"gimbal_lock must be 'raise' or 'kappa-zero', got {mode!r}")
 
 
+def _euler_factors(p, axes, signs: np.ndarray, derivative: bool):
+    """The three elementary rotations ``R_k = R_axes[k](signs[k] p_k)`` at once, ``(..., 3, 3, 3)``
+    (``axes``: the basis matrices of the three axes, :func:`_basis_of`),
+    and their derivatives with respect to ``p_k`` (the sign's chain rule included) when asked:
+    the same entries as three :func:`_elementary` calls, in one evaluation of cos and sin."""
+    E, Cc, Ss = axes
+    a = (np.asarray(p, dtype=np.float64) * signs)[..., None, None]
+    c, s = np.cos(a), np.sin(a)
+    R = E + c * Cc + s * Ss
+    if not derivative:
+        return R, None
+    return R, (c * Ss - s * Cc) * signs[:, None, None]
+
+
+def _basis_of(axes: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return _E[axes], _COS[axes], _SIN[axes]
+
+
+_POK_AXES, _POK_SIGNS = _basis_of([1, 0, 2]), np.array([-1.0, 1.0, 1.0])  # R_phi = Ry(-phi), as printed by Wang Zhizhuo
+_OPK_AXES, _OPK_SIGNS = _basis_of([0, 1, 2]), np.array([1.0, 1.0, 1.0])
+
+
+def _euler_matrix(p, axes, signs):
+    R, _ = _euler_factors(p, axes, signs, False)
+    return R[..., 0, :, :] @ R[..., 1, :, :] @ R[..., 2, :, :]
+
+
+def _euler_d_matrix(p, axes, signs):
+    R, D = _euler_factors(p, axes, signs, True)
+    R0, R1, R2 = R[..., 0, :, :], R[..., 1, :, :], R[..., 2, :, :]
+    return np.stack([D[..., 0, :, :] @ R1 @ R2, R0 @ D[..., 1, :, :] @ R2, R0 @ R1 @ D[..., 2, :, :]], axis=-3)
+
+
 def _pok_matrix(p):
-    Rp, _ = _elementary(-p[..., 0], 1)  # R_phi = Ry(-phi), as printed by Wang Zhizhuo
-    Ro, _ = _elementary(p[..., 1], 0)
-    Rk, _ = _elementary(p[..., 2], 2)
-    return Rp @ Ro @ Rk
+    return _euler_matrix(p, _POK_AXES, _POK_SIGNS)
 
 
 def _pok_d_matrix(p):
-    Rp, Dp = _elementary(-p[..., 0], 1)
-    Dp = -Dp  # chain rule through -phi
-    Ro, Do = _elementary(p[..., 1], 0)
-    Rk, Dk = _elementary(p[..., 2], 2)
-    return np.stack([Dp @ Ro @ Rk, Rp @ Do @ Rk, Rp @ Ro @ Dk], axis=-3)
+    return _euler_d_matrix(p, _POK_AXES, _POK_SIGNS)
 
 
 def _pok_from_matrix(R, gimbal_lock: str = "raise"):
@@ -277,21 +308,18 @@ def _pok_from_matrix(R, gimbal_lock: str = "raise"):
     # R[:, 0] = Ry(-phi) e1 = [cos phi, 0, sin phi]
     phi = np.where(locked, np.arctan2(R[..., 2, 0], R[..., 0, 0]), phi)
     # remove phi, then Q = Rx(omega) Rz(kappa) = [[ck, -sk, 0], [co sk, co ck, -so], [so sk, so ck, co]]
-    Q = np.swapaxes(_elementary(-phi, 1)[0], -1, -2) @ R
+    Q = np.swapaxes(_elementary(-phi, 1, False)[0], -1, -2) @ R
     omega = np.arctan2(-Q[..., 1, 2], Q[..., 2, 2])
     kappa = np.where(locked, 0.0, np.arctan2(-Q[..., 0, 1], Q[..., 0, 0]))
     return np.stack([phi, omega, kappa], axis=-1)
 
 
 def _opk_matrix(p):
-    return rx(p[..., 0]) @ ry(p[..., 1]) @ rz(p[..., 2])
+    return _euler_matrix(p, _OPK_AXES, _OPK_SIGNS)
 
 
 def _opk_d_matrix(p):
-    Ro, Do = _elementary(p[..., 0], 0)
-    Rp, Dp = _elementary(p[..., 1], 1)
-    Rk, Dk = _elementary(p[..., 2], 2)
-    return np.stack([Do @ Rp @ Rk, Ro @ Dp @ Rk, Ro @ Rp @ Dk], axis=-3)
+    return _euler_d_matrix(p, _OPK_AXES, _OPK_SIGNS)
 
 
 def _opk_from_matrix(R, gimbal_lock: str = "raise"):

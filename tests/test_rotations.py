@@ -331,3 +331,19 @@ def test_a_float32_rotation_matrix_is_refused_naming_its_dtype():
     with pytest.raises(ValueError, match=r"R is not orthonormal: .*given as float32, whose rounding alone \(eps 1.2e-07\)"):
         rot.check_rotation_matrix(R)
     rot.check_rotation_matrix(R.astype(np.float64) @ np.eye(3), tol=1e-6)  # the same values pass a float32-sized tolerance
+
+
+@pytest.mark.parametrize("name", ["phi-omega-kappa", "omega-phi-kappa"])
+def test_euler_matrix_is_the_product_of_its_elementary_rotations_entry_for_entry(name):
+    """The factors evaluated at once (one cos / sin call) equal the three rotations written out."""
+    rng = np.random.default_rng(81)
+    p = rng.uniform(-3, 3, (50, 3))
+    if name == "phi-omega-kappa":
+        want = rot.ry(-p[:, 0]) @ rot.rx(p[:, 1]) @ rot.rz(p[:, 2])
+    else:
+        want = rot.rx(p[:, 0]) @ rot.ry(p[:, 1]) @ rot.rz(p[:, 2])
+    np.testing.assert_array_equal(rot.matrix(name, p), want)
+    c, s = np.cos(0.3), np.sin(0.3)
+    np.testing.assert_array_equal(rot.rx(0.3), [[1, 0, 0], [0, c, -s], [0, s, c]])
+    np.testing.assert_array_equal(rot.ry(0.3), [[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    np.testing.assert_array_equal(rot.rz(0.3), [[c, -s, 0], [s, c, 0], [0, 0, 1]])
