@@ -603,7 +603,7 @@ register(
 
 
 # --------------------------------------------------------------------------------------------
-# OpenCV's Rodrigues vector (issue 4): the same camera, parametrised as cv2 parametrises it
+# OpenCV's Rodrigues vector: the same camera, parametrised as cv2 parametrises it
 
 
 def _rvec_matrix(r):
@@ -640,7 +640,7 @@ register(
 
 
 # --------------------------------------------------------------------------------------------
-# local (right) perturbation R = R0 Exp(delta), the tangent a Lie-group solver updates (issue 4)
+# local (right) perturbation R = R0 Exp(delta), the tangent a Lie-group solver updates
 #
 # The registry's entries are functions of their parameters alone; a local perturbation also needs
 # the reference rotation R0. ``right_perturbation(R0)`` builds an (unregistered) RotationSystem for
