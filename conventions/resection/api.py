@@ -55,7 +55,9 @@ def resect(
     interior : :class:`Interior` (f, x0, y0 in mm).
     system : rotation system of the result (default phi-omega-kappa).
     start : ``"auto"`` (DLT with >= 6 non-coplanar points, planar start for (nearly) coplanar
-        points, P3P for 4-5 points, near-vertical for 3), ``"dlt"`` (raises on coplanar points),
+        points, and for nearly flat ones with >= 6 points both, the lower cost kept:
+        ``conventions.resection.starts``; P3P for 4-5 points, near-vertical for 3),
+        ``"dlt"`` (raises on coplanar points),
         ``"planar"``, ``"vertical"``, ``"p3p"``, or an :class:`Exterior`.
     calibrate : None, True, or names among ``("f", "x0", "y0")`` to self-calibrate; check
         ``result.warnings`` / ``result.correlation``: flat terrain and near-nadir views do not

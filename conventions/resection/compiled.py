@@ -176,8 +176,8 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
 
 
 def _solve(problem, parallel: bool):
-    """Starts, kernel and the data's errors of every image: the kernel's (F, I, residuals (K, 2))
-    and the output system's parameter count."""
+    """Starts, kernel and the data's errors of every image: the kernel's (F, I, residuals (K, 2)),
+    the output system's parameter count and the start method of every image."""
     opts = problem.settings
     C = problem.n_images
     method = np.array([_KERNEL_STARTS.get(m, _kernel.METHOD_GIVEN) for m in problem.methods], dtype=np.int64)
@@ -192,16 +192,48 @@ def _solve(problem, parallel: bool):
         method[numpy_failed] = _kernel.METHOD_SKIP
     codes = _codes(opts)
     F, I, v, failed = _run_kernel(problem, codes, method, params0, parallel)
+    methods = problem.methods
+    if problem.alternates.any():
+        F, I, v, methods = _alternates(problem, codes, F, I, v, params0)
+        failed = int(np.count_nonzero(I[:, _kernel.I_STATUS] != _kernel.STATUS_OK))
     n_rot = 4 if codes[1] == _krot.OUT_QUATERNION else 3
     if failed or (numpy_failed is not None and numpy_failed.any()):
         _raise_failures(problem, _decode(F, I, n_rot), numpy_failed)
-    return F, I, v, n_rot
+    return F, I, v, n_rot, methods
+
+
+def _alternates(problem, codes, F, I, v, params0):
+    """The images of ``problem.alternates`` solved again from the DLT start (on the calling thread:
+    they are few); an image keeps the DLT solution where the planar one failed, or where the DLT's
+    cost is lower by more than ``starts.ALTERNATE_MARGIN``. (F, I, v, methods) merged."""
+    opts = problem.settings
+    k = _kernel
+    idx = np.flatnonzero(problem.alternates)
+    starts, counts = problem.starts[idx], problem.counts[idx]
+    F2, I2, v2, _ = k.solve_images(problem.xy, problem.X_local, problem.w, starts, counts, problem.f[idx],
+                                   problem.x0[idx], problem.y0[idx], codes[0], codes[1],
+                                   np.full(idx.size, k.METHOD_DLT, dtype=np.int64), params0[idx],
+                                   opts.max_iterations, opts.tol_mm)
+    ok1 = I[idx, k.I_STATUS] == k.STATUS_OK
+    ok2 = I2[:, k.I_STATUS] == k.STATUS_OK
+    take = ok2 & (~ok1 | (F2[:, k.F_COST] < F[idx, k.F_COST] * (1.0 - _starts.ALTERNATE_MARGIN)))
+    if not take.any():
+        return F, I, v, problem.methods
+    F, I = F.copy(), I.copy()
+    chosen = idx[take]
+    F[chosen], I[chosen] = F2[take], I2[take]
+    rows = np.concatenate([np.arange(problem.starts[c], problem.starts[c] + problem.counts[c]) for c in chosen])
+    v[rows] = v2[rows]
+    methods = list(problem.methods)
+    for c in chosen.tolist():
+        methods[c] = "dlt"
+    return F, I, v, tuple(methods)
 
 
 def solve(problem, parallel: bool = False) -> BatchResectionResult:
     """Every image of ``problem`` (``takes(problem.settings)``) on the kernel."""
     opts = problem.settings
-    F, I, v, n_rot = _solve(problem, parallel)
+    F, I, v, n_rot, methods = _solve(problem, parallel)
     out = _decode(F, I, n_rot)
     if problem.order is None:
         residuals = v
@@ -215,14 +247,14 @@ def solve(problem, parallel: bool = False) -> BatchResectionResult:
         redundancy=2 * problem.counts - 6, residuals=residuals,
         parameter_names=("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=(), _params=out.params, _obs=(problem.order, problem.starts, problem.counts),
-        _methods=problem.methods, _warn=(out.cond, None),
+        _methods=methods, _warn=(out.cond, None),
     )
 
 
 def solve_one(problem) -> ResectionResult:
     """The one image of ``problem`` on the kernel, its result built directly (no batch result)."""
     opts = problem.settings
-    F, I, v, n_rot = _solve(problem, False)
+    F, I, v, n_rot, methods = _solve(problem, False)
     out = _decode(F[0], I[0], n_rot)
     names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
     red = 2 * int(problem.counts[0]) - 6
@@ -231,5 +263,5 @@ def solve_one(problem) -> ResectionResult:
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, names=names,
         covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations, converged=out.converged,
         reason=reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations),
-        redundancy=red, start=problem.methods[0], warnings=image_warnings(red, out.cond, names, None),
+        redundancy=red, start=methods[0], warnings=image_warnings(red, out.cond, names, None),
     )

@@ -15,6 +15,7 @@ runs here: this is ``backend="numpy"``, and the solver of what the compiled one 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,18 +81,52 @@ class _Solution:
 
 
 def solve(problem) -> BatchResectionResult:
-    """Every image of ``problem``: starts, in-front check, iterations, covariance."""
+    """Every image of ``problem``: starts, in-front check, iterations, covariance; the images of
+    ``problem.alternates`` also from the DLT start, the lower cost kept (``starts.alternates``)."""
     opts = problem.settings
-    R0, Xs0, ok = _starts.make(problem, np.ones(problem.n_images, dtype=bool))
-    for c in np.flatnonzero(~ok):
-        raise _starts.start_failed(int(c), problem.methods[c])
-    params0 = _starts.parameters(opts.lsq_system, R0, Xs0)
     model = _Model(opts.lsq_system, problem.f, problem.x0, problem.y0, opts.calib_idx)
     obs = _Observations(problem.xy, problem.X_local, problem.w, problem.cam, problem.starts, problem.counts,
                         problem.counts, False)
-    _, _, behind = _residual_eval(params0, _Model(opts.lsq_system, problem.f, problem.x0, problem.y0, ()), obs)
+    params0, ok, behind = _start_params(problem, problem.methods, np.ones(problem.n_images, dtype=bool), obs)
+    methods, second = problem.methods, None
+    alt = problem.alternates
+    if alt.any():
+        dlt_methods = tuple("dlt" if a else m for a, m in zip(alt.tolist(), problem.methods))
+        params_d, ok_d, behind_d = _start_params(problem, dlt_methods, alt, obs)
+        valid_d = alt & ok_d & (behind_d == 0)
+        first_bad = ~ok | (behind > 0)
+        swap = valid_d & first_bad  # the planar start fails where the DLT's does not: the DLT alone
+        params0[swap], ok[swap], behind[swap] = params_d[swap], True, 0
+        methods = tuple("dlt" if w else m for w, m in zip(swap.tolist(), methods))
+        second = valid_d & ~first_bad
+        params_d[~second] = params0[~second]
+    for c in np.flatnonzero(~ok):
+        raise _starts.start_failed(int(c), methods[c])
     for c in np.flatnonzero(behind > 0):
-        raise _starts.behind_camera(int(c), int(behind[c]), int(problem.counts[c]), problem.methods[c])
+        raise _starts.behind_camera(int(c), int(behind[c]), int(problem.counts[c]), methods[c])
+    sol = _iterate(problem, params0, model, obs)
+    if second is not None and second.any():
+        sol_d = _iterate(problem, params_d, model, obs)
+        take = second & (sol_d.cost < sol.cost * (1.0 - _starts.ALTERNATE_MARGIN))
+        if take.any():
+            sol = _merge(sol, sol_d, take, np.repeat(take, problem.counts))
+            methods = tuple("dlt" if t else m for t, m in zip(take.tolist(), methods))
+    return _results(problem, sol, methods)
+
+
+def _start_params(problem, methods, which, obs):
+    """The start parameters (C, 6) of the images ``which`` by ``methods``, whether each start was
+    made (C,) and its points behind the camera (C,)."""
+    opts = problem.settings
+    R0, Xs0, ok = _starts.make(dataclasses.replace(problem, methods=methods), which)
+    params0 = _starts.parameters(opts.lsq_system, R0, Xs0)
+    _, _, behind = _residual_eval(params0, _Model(opts.lsq_system, problem.f, problem.x0, problem.y0, ()), obs)
+    return params0, ok | ~which, np.where(which, behind, 0)
+
+
+def _iterate(problem, params0, model, obs) -> _Solution:
+    """The iterations of every image from ``params0`` (self-calibrated columns appended)."""
+    opts = problem.settings
     if opts.calib_idx:
         init = np.stack([problem.f, problem.x0, problem.y0], axis=1)[:, list(opts.calib_idx)]
         params0 = np.concatenate([params0, init], axis=1)
@@ -99,7 +134,18 @@ def solve(problem) -> BatchResectionResult:
     sol = _lm_batch(padded or obs, params0, model, opts.max_iterations, opts.tol_mm)
     if padded is not None:
         sol.v = sol.v[real_idx]
-    return _results(problem, sol)
+    return sol
+
+
+def _merge(sol: _Solution, other: _Solution, take, rows) -> _Solution:
+    """``sol`` with the images ``take`` (C,) (their observations ``rows`` (K,)) from ``other``."""
+    pick = lambda a, b, m: np.where(m.reshape(m.shape + (1,) * (a.ndim - 1)), b, a)  # noqa: E731
+    codes = pick(sol.reasons._codes, other.reasons._codes, take)
+    info = pick(sol.reasons._info, other.reasons._info, take)
+    return _Solution(pick(sol.params, other.params, take), pick(sol.N, other.N, take), pick(sol.v, other.v, rows),
+                     pick(sol.cost, other.cost, take), pick(sol.iterations, other.iterations, take),
+                     pick(sol.converged, other.converged, take),
+                     Reasons(codes, info, sol.reasons._tol, sol.reasons._max_it))
 
 
 def _padded(obs: _Observations):
@@ -272,7 +318,7 @@ def _covariance(N, cost, redundancy):
     return cond, s0, cov, std, corr
 
 
-def _results(problem, sol: _Solution) -> BatchResectionResult:
+def _results(problem, sol: _Solution, methods) -> BatchResectionResult:
     """The batched result from the solution: batched linear algebra, no per-image loop."""
     opts = problem.settings
     calib_idx = opts.calib_idx
@@ -300,6 +346,6 @@ def _results(problem, sol: _Solution) -> BatchResectionResult:
         covariance_full=cov, std=std, iterations=sol.iterations, converged=sol.converged, reasons=sol.reasons,
         redundancy=red, residuals=residuals, parameter_names=names, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=tuple(calib_idx), _params=sol.params,
-        _obs=(problem.order, problem.starts, problem.counts), _methods=problem.methods,
+        _obs=(problem.order, problem.starts, problem.counts), _methods=methods,
         _warn=(cond, corr if u > 6 else None),
     )

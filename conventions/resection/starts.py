@@ -11,6 +11,13 @@
 - ``"planar"``: coplanar (or nearly flat) control: the plane-to-image homography decomposed into
   ``R`` and ``Xs`` (Zhang 2000, "A flexible new technique for camera calibration", sec. 3.1),
   >= 4 points.
+- nearly flat control with >= 6 points (ratio in ``[COPLANAR_RATIO, FLAT_RATIO)``): ``auto``
+  iterates from BOTH the planar and the DLT start (:func:`alternates`) and keeps the solution of
+  lower cost. Neither start alone is safe there: the homography ignores the relief, and on
+  oblique views of few points it leads the iterations into a wrong minimum (sigma0 tens of times
+  the noise), while the DLT of points that flat often comes out mirrored or far off. The solvers
+  keep the planar solution unless the DLT's cost is lower by more than rounding, so where both
+  reach the same minimum the result is the planar one, bit for bit.
 - ``"p3p"``: Grunert's three-point solution (Haralick, Lee, Ottenberg & Noelle 1994, "Review and
   analysis of solutions of the three point perspective pose estimation problem", IJCV 13(3),
   sec. 2.1), the root agreeing best with the other points; for 4-5 non-coplanar points, and the
@@ -31,15 +38,19 @@ from .. import rotations as _rot
 from ..camera import BehindCameraError, Exterior, image_space, normalised_rays
 from .results import ResectionError
 
-__all__ = ["COPLANAR_RATIO", "FLAT_RATIO", "START_NAMES", "choose", "choose_one", "dlt", "make", "parameters", "p3p",
+__all__ = ["COPLANAR_RATIO", "FLAT_RATIO", "START_NAMES", "alternates", "choose", "choose_one", "dlt", "make", "parameters", "p3p",
            "project", "segment_sum", "start_failed", "behind_camera"]
 
 #: Smallest-to-largest singular value ratio of the centred control points below which they count
 #: as coplanar: the DLT refuses them and ``start="auto"`` uses the planar start.
 COPLANAR_RATIO = 1e-3
-#: Ratio below which ``start="auto"`` still prefers the planar start (nearly flat terrain makes the
-#: 11-parameter DLT ill-conditioned long before it is singular).
+#: Ratio below which ``start="auto"`` starts from the planar homography (nearly flat terrain makes
+#: the 11-parameter DLT ill-conditioned long before it is singular); from COPLANAR_RATIO up to it,
+#: with >= 6 points, it also iterates from the DLT and keeps the lower cost (:func:`alternates`).
 FLAT_RATIO = 0.05
+#: The DLT solution replaces the planar one only when its cost is lower by more than this
+#: relative margin (the same minimum reached twice differs by rounding only).
+ALTERNATE_MARGIN = 1e-9
 START_NAMES = ("auto", "dlt", "planar", "vertical", "p3p")
 
 
@@ -54,6 +65,14 @@ def choose_one(n: int, plan: float) -> str:
     if n >= 4 and plan < FLAT_RATIO:
         return "planar"
     return "p3p" if n >= 4 else "vertical"
+
+
+def alternates(start, counts, plan) -> np.ndarray:
+    """``(C,)`` bool: the images whose ``start="auto"`` also iterates from the DLT (nearly flat,
+    not coplanar, >= 6 points; their first start is the planar one)."""
+    if not (isinstance(start, str) and start == "auto"):
+        return np.zeros(counts.shape[0], dtype=bool)
+    return (counts >= 6) & (plan >= COPLANAR_RATIO) & (plan < FLAT_RATIO)
 
 
 def require_dlt(n: int, plan: float) -> None:

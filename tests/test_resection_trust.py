@@ -1,0 +1,141 @@
+"""Whether a resection's answer can be trusted: the start rule on nearly flat control seen
+obliquely (where the planar start alone leads into a wrong minimum), and what a result says when
+its sigma0 or its geometry contradict a plain "converged".
+
+Independent reference: the solution iterated from the true pose (the global minimum the data
+define), and the a-priori noise the scenes are made with."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conventions import Camera, Exterior, Interior, resect, resect_batch
+from conventions.resection import COPLANAR_RATIO, FLAT_RATIO
+from conventions.resection.problem import check_shape
+
+INTERIOR = Interior(35.0, 0.02, -0.015, pixel_size=0.005, width=6000, height=4000)
+NOISE_MM = 0.6 * 0.005  # 0.6 px
+
+
+def _look_at(C, target, roll):
+    """R_world_from_cam of a camera at C looking at target (PG frame: the view along -z)."""
+    zc = (C - target) / np.linalg.norm(C - target)
+    xc = np.cross([0.0, 0.0, 1.0], zc)
+    if np.linalg.norm(xc) < 1e-6:
+        xc = np.cross([1.0, 0.0, 0.0], zc)
+    xc /= np.linalg.norm(xc)
+    yc = np.cross(zc, xc)
+    c, s = np.cos(roll), np.sin(roll)
+    return np.stack([c * xc + s * yc, -s * xc + c * yc, zc], axis=1)
+
+
+def flat_scene(seed: int, n: int | None = None):
+    """A seeded view of nearly flat control: a plane patch of any orientation (a facade, a slope,
+    the ground), extent 5-200 m, relief 10^-3.3 .. 10^-1 of it, seen from 1-5 extents at up to 80
+    deg from its normal; 6-11 points in the frame, 0.6 px noise. (truth, X_world, xy_photo) or None."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(6, 12)) if n is None else n
+    flat = 10 ** rng.uniform(-3.3, -1.0)
+    L = rng.uniform(5, 200)
+    nrm = rng.normal(size=3)
+    nrm /= np.linalg.norm(nrm)
+    u = np.cross(nrm, rng.normal(size=3))
+    u /= np.linalg.norm(u)
+    v = np.cross(nrm, u)
+    ang, az = rng.uniform(0, np.radians(80)), rng.uniform(0, 2 * np.pi)
+    C = L * rng.uniform(1.0, 5.0) * (np.cos(ang) * nrm + np.sin(ang) * (np.cos(az) * u + np.sin(az) * v))
+    C = C + rng.normal(0, 0.1 * L, 3)
+    R = _look_at(C, np.zeros(3), rng.uniform(-np.pi, np.pi))
+    truth = Exterior.from_matrix(C, R, "omega-phi-kappa")
+    ab = rng.uniform(-L / 2, L / 2, (40 * n, 2))
+    X = ab[:, :1] * u + ab[:, 1:] * v + rng.normal(0, flat * L, (40 * n, 1)) * nrm
+    d = (X - C) @ R
+    ok = d[:, 2] < -0.5
+    xy = -35.0 * d[:, :2] / np.where(ok, d[:, 2], -1.0)[:, None]
+    ok &= (np.abs(xy[:, 0]) < 15) & (np.abs(xy[:, 1]) < 10)
+    X = X[ok][:n]
+    if len(X) < n:
+        return None
+    xy = Camera(INTERIOR, truth).project(X) + rng.normal(0, NOISE_MM, (n, 2))
+    return truth, X, xy
+
+
+def _optimum(truth, X, xy):
+    return resect(xy, X, INTERIOR, system="omega-phi-kappa", start=truth)
+
+
+def _at_optimum(res, best, X) -> bool:
+    scale = np.linalg.norm(X - X.mean(axis=0), axis=1).max()
+    return bool(np.linalg.norm(res.exterior.position - best.exterior.position) < 1e-6 * scale)
+
+
+#: seeds of flat_scene where the planar start alone reports converged=True at a wrong minimum
+#: (88 m to 923 m off, sigma0 50 to 80 times the noise), and the DLT start reaches the optimum
+PLANAR_TRAPS = (6899, 7455, 11634, 14042)
+
+
+# ---------------------------------------------------------------------------------------------
+# the start rule
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("seed", PLANAR_TRAPS)
+def test_auto_start_escapes_the_planar_trap(seed, backend):
+    truth, X, xy = flat_scene(seed)
+    assert COPLANAR_RATIO <= check_shape(X) < FLAT_RATIO
+    best = _optimum(truth, X, xy)
+    assert best.sigma0 < 2 * NOISE_MM
+    planar = resect(xy, X, INTERIOR, system="omega-phi-kappa", start="planar", backend=backend)
+    assert planar.converged and not _at_optimum(planar, best, X)  # the trap is real
+    assert np.linalg.norm(planar.exterior.position - truth.position) > 50.0
+    res = resect(xy, X, INTERIOR, system="omega-phi-kappa", backend=backend)
+    assert res.converged, res.reason
+    assert res.start == "dlt"
+    assert _at_optimum(res, best, X)
+    assert res.sigma0 == pytest.approx(best.sigma0, rel=1e-9)
+    dist = np.linalg.norm(X - truth.position, axis=1).mean()
+    assert np.linalg.norm(res.exterior.position - truth.position) < 0.01 * dist
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_auto_start_in_a_batch_is_the_single_image_rule(backend):
+    """Traps and ordinary flat scenes in one batch: every image as resected alone, the start included."""
+    scenes = [flat_scene(s) for s in PLANAR_TRAPS + (1, 2, 3, 5)]
+    scenes = [sc for sc in scenes if sc is not None]
+    X = np.concatenate([sc[1] for sc in scenes])
+    xy = np.concatenate([sc[2] for sc in scenes])
+    cam = np.repeat(np.arange(len(scenes)), [len(sc[1]) for sc in scenes])
+    batch = resect_batch(xy, X, cam, INTERIOR, system="omega-phi-kappa", backend=backend)
+    for c, (truth, Xc, xyc) in enumerate(scenes):
+        one = resect(xyc, Xc, INTERIOR, system="omega-phi-kappa", backend=backend)
+        got = batch[c]
+        assert got.start == one.start
+        assert got.converged == one.converged
+        np.testing.assert_allclose(got.exterior.position, one.exterior.position, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.residuals, one.residuals, rtol=0, atol=1e-12)
+    assert [batch[c].start for c in range(len(PLANAR_TRAPS))] == ["dlt"] * len(PLANAR_TRAPS)
+
+
+def test_auto_start_is_never_worse_than_either_start():
+    """Over seeded flat scenes: where the planar or the DLT start converges, auto's cost is at most
+    the lower of theirs (to rounding), and the two backends agree."""
+    checked = 0
+    for seed in range(300):
+        sc = flat_scene(seed)
+        if sc is None or not COPLANAR_RATIO <= check_shape(sc[1]) < FLAT_RATIO:
+            continue
+        _, X, xy = sc
+        auto = resect(xy, X, INTERIOR, system="omega-phi-kappa")
+        ref = resect(xy, X, INTERIOR, system="omega-phi-kappa", backend="numpy")
+        assert ref.start == auto.start
+        np.testing.assert_allclose(ref.exterior.position, auto.exterior.position, rtol=0, atol=1e-6)
+        for start in ("planar", "dlt"):
+            try:
+                other = resect(xy, X, INTERIOR, system="omega-phi-kappa", start=start)
+            except ValueError:  # the DLT of points this flat may come out mirrored
+                continue
+            if other.converged:
+                assert auto.sigma0 <= other.sigma0 * (1 + 1e-6), (seed, start)
+        checked += 1
+    assert checked > 150
