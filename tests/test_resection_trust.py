@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from conventions import Camera, Exterior, Interior, resect, resect_batch
-from conventions.resection import COPLANAR_RATIO, FLAT_RATIO
+from conventions.resection import COPLANAR_RATIO, FLAT_RATIO, ResectionError
 from conventions.resection.problem import check_shape
+from conventions.resection.results import VARIANCE_TEST_ALPHA, sigma0_limit
+from conventions.validation.resection import make_scene
 
 INTERIOR = Interior(35.0, 0.02, -0.015, pixel_size=0.005, width=6000, height=4000)
 NOISE_MM = 0.6 * 0.005  # 0.6 px
@@ -139,3 +141,96 @@ def test_auto_start_is_never_worse_than_either_start():
                 assert auto.sigma0 <= other.sigma0 * (1 + 1e-6), (seed, start)
         checked += 1
     assert checked > 150
+
+
+# ---------------------------------------------------------------------------------------------
+# what "converged" promises
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_wrong_minimum_is_not_reported_converged_when_sigma_xy_is_given(backend):
+    """The planar trap, forced with start="planar": sigma0 ~60 against the stated noise is rejected
+    by the chi-square test; converged is False, and the reason says why and how the iterations stopped."""
+    truth, X, xy = flat_scene(PLANAR_TRAPS[0])
+    plain = resect(xy, X, INTERIOR, system="omega-phi-kappa", start="planar", backend=backend)
+    assert plain.converged  # without sigma_xy sigma0 is in mm: there is nothing to test it against
+    res = resect(xy, X, INTERIOR, system="omega-phi-kappa", start="planar", sigma_xy=NOISE_MM, backend=backend)
+    assert res.sigma0 > 10
+    assert not res.converged
+    assert res.reason.startswith("rejected: sigma0 = "), res.reason
+    assert "chi-square" in res.reason and f"alpha = {VARIANCE_TEST_ALPHA:g}" in res.reason
+    assert "(converged: " in res.reason  # the iterations themselves did meet their test
+    with pytest.raises(ResectionError, match="rejected: sigma0"):
+        resect(xy, X, INTERIOR, system="omega-phi-kappa", start="planar", sigma_xy=NOISE_MM, backend=backend,
+               require_convergence=True)
+    # the start rule reaches the optimum, which the test accepts
+    good = resect(xy, X, INTERIOR, system="omega-phi-kappa", sigma_xy=NOISE_MM, backend=backend)
+    assert good.converged, good.reason
+    assert good.sigma0 < sigma0_limit(good.redundancy)
+
+
+def test_the_chi_square_limit():
+    from scipy import stats
+
+    for r in (1, 2, 6, 24, 1994):
+        assert sigma0_limit(r) == pytest.approx(np.sqrt(stats.chi2.ppf(1 - VARIANCE_TEST_ALPHA, r) / r), rel=1e-12)
+    assert sigma0_limit(1) > sigma0_limit(24) > sigma0_limit(1994) > 1.0
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_right_a_priori_noise_is_accepted_and_too_small_a_one_rejected(backend):
+    rng = np.random.default_rng(15)
+    scenes = [make_scene(g, 30, 0.5, utm=True, rng=rng) for g in ("oblique", "nadir", "terrestrial") for _ in range(20)]
+    rejected = 0
+    for sc in scenes:
+        noise = sc.noise_px * sc.interior.pixel_size
+        res = resect(sc.xy_photo, sc.X_world, sc.interior, system=sc.truth.system, sigma_xy=noise, backend=backend)
+        rejected += not res.converged
+        low = resect(sc.xy_photo, sc.X_world, sc.interior, system=sc.truth.system, sigma_xy=noise / 3, backend=backend)
+        assert not low.converged and low.reason.startswith("rejected:"), (sc.case, low.sigma0)
+    assert rejected <= 1  # alpha = 0.001 of 60 scenes: 0.06 expected
+
+
+def _far_narrow_scene():
+    """12 points within 1 m seen from 1000 km with f = 35 mm: position and rotation do not separate."""
+    rng = np.random.default_rng(0)
+    truth = Exterior([0.0, 0.0, 1e6], [0.01, -0.02, 0.3], "omega-phi-kappa")
+    X = rng.uniform(-1.0, 1.0, (12, 3))
+    interior = Interior(35.0)
+    return truth, X, Camera(interior, truth).project(X) + rng.normal(0, 1e-9, (12, 2)), interior
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_degenerate_geometry_is_not_reported_converged(backend):
+    truth, X, xy, interior = _far_narrow_scene()
+    res = resect(xy, X, interior, system="omega-phi-kappa", start=truth, backend=backend)
+    assert not res.converged
+    assert res.reason.startswith("degenerate: the normal matrix is nearly singular (condition "), res.reason
+    assert any("nearly singular" in w for w in res.warnings)
+    # in a batch, that image alone is flagged
+    sc = make_scene("oblique", 30, 0.5, utm=False, rng=np.random.default_rng(3))
+    ok = resect(sc.xy_photo, sc.X_world, sc.interior, system="omega-phi-kappa", backend=backend)
+    assert ok.converged, ok.reason
+    batch = resect_batch(np.concatenate([sc.xy_photo, xy]), np.concatenate([sc.X_world, X]),
+                         np.repeat([0, 1], [30, 12]), [sc.interior, interior], system="omega-phi-kappa",
+                         start=[ok.exterior, truth], backend=backend)
+    assert batch.converged.tolist() == [True, False]
+    assert batch.reasons[1] == batch[1].reason
+    # (the batch shifts to another origin: the rounding of the degenerate step differs)
+    assert batch.reasons[1].split(" (converged")[0] == res.reason.split(" (converged")[0]
+    assert batch[0].reason == batch.reasons[0] and batch.reasons[0].startswith("converged")
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_batch_flags_the_rejected_image_only(backend):
+    scenes = [flat_scene(s) for s in (PLANAR_TRAPS[1], 1, 2)]
+    X = np.concatenate([sc[1] for sc in scenes])
+    xy = np.concatenate([sc[2] for sc in scenes])
+    cam = np.repeat(np.arange(3), [len(sc[1]) for sc in scenes])
+    batch = resect_batch(xy, X, cam, INTERIOR, system="omega-phi-kappa", start="planar", sigma_xy=NOISE_MM,
+                         backend=backend)
+    for c, (_, Xc, xyc) in enumerate(scenes):
+        one = resect(xyc, Xc, INTERIOR, system="omega-phi-kappa", start="planar", sigma_xy=NOISE_MM, backend=backend)
+        assert batch[c].converged == one.converged == bool(batch.converged[c])
+        assert batch[c].reason == one.reason == batch.reasons[c]
+    assert batch.converged.tolist() == [False, True, True]

@@ -63,8 +63,12 @@ def resect(
         ``result.warnings`` / ``result.correlation``: flat terrain and near-nadir views do not
         separate f from Zs nor x0, y0 from the rotation.
     sigma_xy : a-priori standard deviation of the photo coordinates, mm (scalar, (N,) or (N, 2)).
+        Given, sigma0 is dimensionless and tested: a result whose sigma0 the chi-square test of
+        the variance factor rejects (alpha ``results.VARIANCE_TEST_ALPHA`` = 0.001) is not
+        reported as converged (its reason starts ``"rejected:"``).
     max_iterations, tol_mm : iteration limit; convergence when the Gauss-Newton step changes the
-        image coordinates by at most ``tol_mm`` (RMS).
+        image coordinates by at most ``tol_mm`` (RMS), the normal matrix is not nearly singular
+        (else ``converged=False``, reason ``"degenerate: ..."``) and sigma0 passes its test.
     require_convergence : raise :class:`ResectionError` instead of returning a non-converged result.
     backend : ``"numba"`` (default: the compiled solver, ``conventions.resection.compiled``;
         self-calibration and systems outside the kernel run on the reference solver) or
@@ -114,7 +118,8 @@ def resect_batch(
         (all images) or a sequence of C exteriors.
     calibrate : None, True (all of f, x0, y0) or names among ``("f", "x0", "y0")``: estimate them
         per image (self-calibration).
-    sigma_xy : a-priori standard deviation of the photo coordinates, mm: scalar, (K,) or (K, 2).
+    sigma_xy : a-priori standard deviation of the photo coordinates, mm: scalar, (K,) or (K, 2);
+        given, each image's sigma0 is tested as in :func:`resect`.
     max_iterations, tol_mm : iteration limit and the convergence threshold (RMS image-space effect
         of the Gauss-Newton step, mm).
     backend : ``"numba"`` (default; every image's iterations in one compiled call) or ``"numpy"``

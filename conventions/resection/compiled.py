@@ -23,7 +23,7 @@ from ..kernels import resection as _kernel
 from ..kernels import rotations as _krot
 from . import starts as _starts
 from .results import BatchResectionResult, Reasons, ResectionError, ResectionResult, image_result, image_warnings
-from .results import reason_text
+from .results import DOUBT_NONE, doubt_one, doubt_text, doubts, reason_text
 
 __all__ = ["PARALLEL_MIN_OBSERVATIONS", "takes", "image_facts", "solve", "solve_one"]
 
@@ -240,11 +240,16 @@ def solve(problem, parallel: bool = False) -> BatchResectionResult:
     else:
         residuals = np.empty_like(v)
         residuals[problem.order] = v
+    red = 2 * problem.counts - 6
+    doubt = doubts(out.converged, out.sigma0, red, out.cond, problem.a_priori)
+    reasons = Reasons(out.reason.copy(), out.info.copy(), opts.tol_mm, opts.max_iterations)
+    if doubt.any():
+        reasons = reasons.with_doubts(doubt, np.stack([out.sigma0, red, out.cond], axis=1))
     return BatchResectionResult(
         system=opts.system.name, positions=out.params[:, :3] + problem.origin, rotations=out.rotations,
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, iterations=out.iterations,
-        converged=out.converged, reasons=Reasons(out.reason.copy(), out.info.copy(), opts.tol_mm, opts.max_iterations),
-        redundancy=2 * problem.counts - 6, residuals=residuals,
+        converged=out.converged & (doubt == DOUBT_NONE), reasons=reasons,
+        redundancy=red, residuals=residuals,
         parameter_names=("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=(), _params=out.params, _obs=(problem.order, problem.starts, problem.counts),
         _methods=methods, _warn=(out.cond, None),
@@ -258,10 +263,14 @@ def solve_one(problem) -> ResectionResult:
     out = _decode(F[0], I[0], n_rot)
     names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
     red = 2 * int(problem.counts[0]) - 6
+    reason = reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations)
+    doubt = doubt_one(bool(out.converged), float(out.sigma0), red, float(out.cond), problem.a_priori)
+    if doubt != DOUBT_NONE:
+        reason = doubt_text(doubt, (float(out.sigma0), red, float(out.cond)), reason)
     return image_result(
         Exterior(out.params[:3] + problem.origin, out.rotations, opts.system.name), problem.interiors[0],
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, names=names,
-        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations, converged=out.converged,
-        reason=reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations),
+        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations,
+        converged=bool(out.converged) and doubt == DOUBT_NONE, reason=reason,
         redundancy=red, start=methods[0], warnings=image_warnings(red, out.cond, names, None),
     )

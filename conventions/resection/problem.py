@@ -59,7 +59,8 @@ class Problem:
     f, x0, y0 ``(C,)`` mm; methods the start of each image (``"dlt"``, ``"planar"``,
     ``"vertical"``, ``"p3p"``, ``"user"``) and exteriors the user's starts (else None); lin, plan
     ``(C,)`` the shape ratios s2/s1 and s3/s1 of each image's centred points; alternates ``(C,)``
-    bool the images that also iterate from the DLT start (``starts.alternates``).
+    bool the images that also iterate from the DLT start (``starts.alternates``); a_priori
+    whether ``sigma_xy`` was given (then sigma0 is tested against 1).
     """
 
     xy: np.ndarray
@@ -81,6 +82,7 @@ class Problem:
     lin: np.ndarray
     plan: np.ndarray
     alternates: np.ndarray
+    a_priori: bool
 
     @property
     def n_images(self) -> int:
@@ -289,7 +291,8 @@ def build(xy, X, cam_idx, C: int, interior, opts: Settings, *, start, sigma_xy,
                      np.array([i.y0 for i in interiors]))
     return Problem(xy=xy_s, X=X_s, X_local=X_local, origin=origin, w=w, order=order, cam=cam, starts=starts,
                    counts=counts, interiors=tuple(interiors), f=f, x0=x0, y0=y0, settings=opts, methods=methods,
-                   exteriors=exteriors, lin=lin, plan=plan, alternates=_starts.alternates(start, counts, plan))
+                   exteriors=exteriors, lin=lin, plan=plan, alternates=_starts.alternates(start, counts, plan),
+                   a_priori=sigma_xy is not None)
 
 
 def check_shape(X) -> float:

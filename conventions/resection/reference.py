@@ -23,8 +23,8 @@ import numpy as np
 from .. import rotations as _rot
 from ..matrix_model import jacobians_batch, projection_matrix
 from . import starts as _starts
-from .results import (INTERIOR_NAMES, REASON_FLOOR, REASON_MAXIT, REASON_SMALL, REASON_STALLED,
-                      BatchResectionResult, Reasons, ResectionError)
+from .results import (DOUBT_NONE, INTERIOR_NAMES, REASON_FLOOR, REASON_MAXIT, REASON_SMALL, REASON_STALLED,
+                      BatchResectionResult, Reasons, ResectionError, doubts)
 
 __all__ = ["solve"]
 
@@ -336,6 +336,10 @@ def _results(problem, sol: _Solution, methods) -> BatchResectionResult:
             bad = int(np.flatnonzero(fcol <= 0)[0])
             raise ResectionError(f"camera {bad}: self-calibration drove f to {fcol[bad]!r} mm")
     cond, s0, cov, std, corr = _covariance(sol.N, sol.cost, red)
+    doubt = doubts(sol.converged, s0, red, cond, problem.a_priori)
+    reasons = sol.reasons
+    if doubt.any():
+        reasons = reasons.with_doubts(doubt, np.stack([s0, red, cond], axis=1))
     if problem.order is None:
         residuals = sol.v
     else:
@@ -343,7 +347,8 @@ def _results(problem, sol: _Solution, methods) -> BatchResectionResult:
         residuals[problem.order] = sol.v
     return BatchResectionResult(
         system=opts.system.name, positions=sol.params[:, :3] + problem.origin, rotations=rot_out, sigma0=s0,
-        covariance_full=cov, std=std, iterations=sol.iterations, converged=sol.converged, reasons=sol.reasons,
+        covariance_full=cov, std=std, iterations=sol.iterations, converged=sol.converged & (doubt == DOUBT_NONE),
+        reasons=reasons,
         redundancy=red, residuals=residuals, parameter_names=names, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=tuple(calib_idx), _params=sol.params,
         _obs=(problem.order, problem.starts, problem.counts), _methods=methods,

@@ -14,7 +14,8 @@ import numpy as np
 from ..camera import Exterior, Interior
 from ..interior import PINHOLE
 
-__all__ = ["ResectionError", "ResectionResult", "BatchResectionResult", "CORRELATION_WARNING", "INTERIOR_NAMES"]
+__all__ = ["ResectionError", "ResectionResult", "BatchResectionResult", "CORRELATION_WARNING", "INTERIOR_NAMES",
+           "VARIANCE_TEST_ALPHA", "doubts"]
 
 #: |correlation| of a self-calibrated interior parameter with another parameter above which the
 #: result carries a warning that the geometry does not separate them (flat ground: f and Zs).
@@ -27,6 +28,15 @@ CONDITION_WARNING = 1e12
 
 #: why the iterations of an image stopped (the codes both solvers record)
 REASON_SMALL, REASON_FLOOR, REASON_STALLED, REASON_MAXIT = 0, 1, 2, 3
+
+#: significance of the chi-square test of the variance factor, made when ``sigma_xy`` is given:
+#: with the a-priori sigmas right and no gross error, ``r sigma0^2`` is chi-square with r (the
+#: redundancy) degrees of freedom, and a converged result whose sigma0 exceeds
+#: ``sqrt(chi2_{1 - alpha}(r) / r)`` is reported as not converged (the adjustment's alpha)
+VARIANCE_TEST_ALPHA = 1e-3
+#: why a result whose iterations met the convergence test is nevertheless not reported as
+#: converged: nothing, sigma0 rejected by the chi-square test, a nearly singular normal matrix
+DOUBT_NONE, DOUBT_SIGMA0, DOUBT_SINGULAR = 0, 1, 2
 
 
 class ResectionError(ValueError):
@@ -52,8 +62,14 @@ class ResectionResult:
     covariance_system : rotation system of the covariance: the requested one, except for the
         4-parameter quaternion whose pose is estimated (and its covariance given) in axis-angle.
     residuals : ``(N, 2)`` observed minus computed photo coordinates, mm (all points, inliers or not).
-    iterations, converged, reason : the iteration count, whether the convergence test was met,
-        and why the iteration stopped (a non-converged result says so and is never silent).
+    iterations, converged, reason : the iteration count, whether the result converged, and why
+        the iteration stopped (a non-converged result says so and is never silent). ``converged``
+        is True only when the convergence test was met AND the solution is one to trust: its
+        normal matrix is not nearly singular (condition below ``CONDITION_WARNING``) and, when
+        ``sigma_xy`` was given, its sigma0 passes the chi-square test of the variance factor at
+        ``VARIANCE_TEST_ALPHA`` (sigma0 far above 1 means a wrong minimum, a gross error or too
+        small a ``sigma_xy``). Such a result has ``converged=False`` and a reason starting
+        ``"rejected:"`` or ``"degenerate:"`` that also words how the iterations stopped.
     redundancy : ``2 n_used - u``.
     inliers : ``(N,)`` bool, the observations used (all for a plain resection).
     start : the starting-value method used (``"dlt"``, ``"planar"``, ``"vertical"``, ``"p3p"``,
@@ -117,12 +133,61 @@ def reason_text(code: int, info, tol_mm: float, max_iterations: int) -> str:
     return f"not converged: max_iterations = {max_iterations} reached"
 
 
+def sigma0_limit(redundancy):
+    """The chi-square test's upper limit of sigma0 (dimensionless) for the redundancy r (array):
+    ``sqrt(chi2_{1 - alpha}(r) / r)``."""
+    from scipy import stats  # only when sigma_xy is given: a plain resection does not load SciPy
+
+    r = np.maximum(np.asarray(redundancy, dtype=float), 1.0)
+    return np.sqrt(stats.chi2.ppf(1.0 - VARIANCE_TEST_ALPHA, r) / r)
+
+
+def doubts(converged, sigma0, redundancy, cond, a_priori: bool) -> np.ndarray:
+    """``(C,)`` the DOUBT_* code of every image: why a converged image is not to be trusted."""
+    converged = np.asarray(converged, dtype=bool)
+    out = np.where(converged & ~(np.asarray(cond) < CONDITION_WARNING), DOUBT_SINGULAR, DOUBT_NONE)
+    if a_priori:
+        red = np.asarray(redundancy)
+        with np.errstate(invalid="ignore"):
+            high = (red > 0) & ~(np.asarray(sigma0) <= sigma0_limit(red))
+        out = np.where(converged & (out == DOUBT_NONE) & high, DOUBT_SIGMA0, out)
+    return out
+
+
+def doubt_one(converged: bool, sigma0: float, redundancy: int, cond: float, a_priori: bool) -> int:
+    """:func:`doubts` of one image, on Python scalars (the single-image call's path)."""
+    if not converged:
+        return DOUBT_NONE
+    if not cond < CONDITION_WARNING:
+        return DOUBT_SINGULAR
+    if a_priori and redundancy > 0 and not sigma0 <= float(sigma0_limit(redundancy)):
+        return DOUBT_SIGMA0
+    return DOUBT_NONE
+
+
+def doubt_text(doubt: int, facts, stopped: str) -> str:
+    """The reason of a result not trusted (``doubt`` a DOUBT_* code, ``facts`` = (sigma0,
+    redundancy, condition)) around ``stopped``, the wording of how its iterations stopped."""
+    sigma0, red, cond = facts
+    if doubt == DOUBT_SIGMA0:
+        return (f"rejected: sigma0 = {sigma0:.3g} is far above 1: the chi-square test of the variance factor "
+                f"rejects it (limit {float(sigma0_limit(red)):.4g} at alpha = {VARIANCE_TEST_ALPHA:g}, "
+                f"redundancy {int(red)}): a wrong minimum, a gross error or too small a sigma_xy ({stopped})")
+    return (f"degenerate: the normal matrix is nearly singular (condition {cond:.2e}): the control points do "
+            f"not determine the pose ({stopped})")
+
+
 class Reasons(Sequence):
     """The stopping reason of every image (a sequence of strings), worded on access: a block of
-    thousands of images keeps its codes, not thousands of strings."""
+    thousands of images keeps its codes, not thousands of strings. ``doubt`` (C,) DOUBT_* codes and
+    ``facts`` (C, 3) (sigma0, redundancy, condition) reword the images not to be trusted."""
 
-    def __init__(self, codes, info, tol_mm: float, max_iterations: int):
+    def __init__(self, codes, info, tol_mm: float, max_iterations: int, doubt=None, facts=None):
         self._codes, self._info, self._tol, self._max_it = codes, info, tol_mm, max_iterations
+        self._doubt, self._facts = doubt, facts
+
+    def with_doubts(self, doubt, facts) -> "Reasons":
+        return Reasons(self._codes, self._info, self._tol, self._max_it, doubt, facts)
 
     def __len__(self) -> int:
         return len(self._codes)
@@ -130,7 +195,10 @@ class Reasons(Sequence):
     def __getitem__(self, c):
         if isinstance(c, slice):
             return tuple(self[i] for i in range(*c.indices(len(self))))
-        return reason_text(int(self._codes[c]), self._info[c].tolist(), self._tol, self._max_it)
+        text = reason_text(int(self._codes[c]), self._info[c].tolist(), self._tol, self._max_it)
+        if self._doubt is not None and self._doubt[c] != DOUBT_NONE:
+            return doubt_text(int(self._doubt[c]), self._facts[c].tolist(), text)
+        return text
 
     def __eq__(self, other) -> bool:
         return isinstance(other, Sequence) and len(other) == len(self) and all(a == b for a, b in zip(self, other))
@@ -182,7 +250,9 @@ class BatchResectionResult:
     ----------
     positions : ``(C, 3)`` projection centres; rotations : ``(C, 3|4)`` in ``system``.
     sigma0 : ``(C,)`` (NaN where the redundancy is 0); covariance_full : ``(C, u, u)``;
-    std : ``(C, u)``; iterations, converged : ``(C,)``; reasons : C strings; redundancy : ``(C,)``.
+    std : ``(C, u)``; iterations, converged : ``(C,)`` (``converged`` as in
+    :class:`ResectionResult`: False where the result is rejected or degenerate); reasons : C
+    strings; redundancy : ``(C,)``.
     residuals : ``(K, 2)`` observed minus computed, mm, in the caller's observation order.
     """
 
