@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from conventions import Camera, Exterior, Interior, resect, resect_batch
+from conventions.camera import BehindCameraError
 from conventions.resection import COPLANAR_RATIO, FLAT_RATIO, ResectionError
 from conventions.resection.problem import check_shape
 from conventions.resection.results import VARIANCE_TEST_ALPHA, sigma0_limit
@@ -75,6 +76,8 @@ def _at_optimum(res, best, X) -> bool:
 #: seeds of flat_scene where the planar start alone reports converged=True at a wrong minimum
 #: (88 m to 923 m off, sigma0 50 to 80 times the noise), and the DLT start reaches the optimum
 PLANAR_TRAPS = (6899, 7455, 11634, 14042)
+#: a seed of flat_scene whose DLT start comes out mirrored (start="dlt" fails)
+DLT_MIRRORED = 25
 
 
 # ---------------------------------------------------------------------------------------------
@@ -234,3 +237,71 @@ def test_batch_flags_the_rejected_image_only(backend):
         assert batch[c].converged == one.converged == bool(batch.converged[c])
         assert batch[c].reason == one.reason == batch.reasons[c]
     assert batch.converged.tolist() == [False, True, True]
+
+
+# ---------------------------------------------------------------------------------------------
+# one bad image in a batch
+
+
+def _stack(scenes):
+    X = np.concatenate([sc[1] for sc in scenes])
+    xy = np.concatenate([sc[2] for sc in scenes])
+    cam = np.repeat(np.arange(len(scenes)), [len(sc[1]) for sc in scenes])
+    return xy, X, cam
+
+
+def _single_error(xy, X, **kw):
+    with pytest.raises((ResectionError, BehindCameraError)) as info:
+        resect(xy, X, INTERIOR, system="omega-phi-kappa", **kw)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_failed_start_gets_its_own_status_in_a_batch(backend):
+    scenes = [flat_scene(s) for s in (1, DLT_MIRRORED, 2)]
+    xy, X, cam = _stack(scenes)
+    batch = resect_batch(xy, X, cam, INTERIOR, system="omega-phi-kappa", start="dlt", backend=backend)
+    assert batch.status == ("ok", "start failed", "ok")
+    msg = _single_error(scenes[1][2], scenes[1][1], start="dlt", backend=backend)
+    assert batch.reasons[1] == msg.replace("camera 0:", "camera 1:")
+    assert not batch.converged[1] and batch.iterations[1] == 0
+    assert np.isnan(batch.positions[1]).all() and np.isnan(batch.sigma0[1])
+    assert np.isnan(batch.residuals[cam == 1]).all() and np.isfinite(batch.residuals[cam != 1]).all()
+    with pytest.raises(ResectionError, match=r"image 1 has no solution \(start failed\)"):
+        batch[1]
+    for c in (0, 2):  # the other images as resected alone
+        one = resect(scenes[c][2], scenes[c][1], INTERIOR, system="omega-phi-kappa", start="dlt", backend=backend)
+        np.testing.assert_allclose(batch[c].exterior.position, one.exterior.position, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.residuals[cam == c], one.residuals, rtol=0, atol=1e-12)
+        assert batch[c].reason == one.reason and batch.converged[c] == one.converged
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_images_behind_their_start_and_an_all_failed_batch(backend):
+    """Images 0 and 2 have their points behind their (user) starts: each has its status, image 1
+    is solved; observations given out of image order keep the caller's order."""
+    scenes = [flat_scene(s) for s in (DLT_MIRRORED, 1, 2)]
+    xy, X, cam = _stack(scenes)
+    truth = [sc[0] for sc in scenes]
+    turned = [Exterior.from_matrix(t.position, t.R @ np.diag([1.0, -1.0, -1.0]), "omega-phi-kappa") for t in truth]
+    perm = np.random.default_rng(0).permutation(len(cam))
+    batch = resect_batch(xy[perm], X[perm], cam[perm], INTERIOR, system="omega-phi-kappa",
+                         start=[turned[0], truth[1], turned[2]], backend=backend)
+    assert batch.status == ("behind the camera", "ok", "behind the camera")
+    msg = _single_error(scenes[2][2], scenes[2][1], start=turned[2], backend=backend)
+    assert batch.reasons[2] == msg.replace("camera 0:", "camera 2:")
+    one = resect(scenes[1][2], scenes[1][1], INTERIOR, system="omega-phi-kappa", start=truth[1], backend=backend)
+    got = np.empty_like(batch.residuals)
+    got[perm] = batch.residuals  # back to the stacked order
+    np.testing.assert_allclose(got[cam == 1], one.residuals, rtol=0, atol=1e-12)
+    assert np.isnan(got[cam != 1]).all()
+    np.testing.assert_allclose(batch[1].exterior.position, one.exterior.position, rtol=0, atol=1e-9)
+    allbad = resect_batch(xy[cam == 2], X[cam == 2], np.zeros(int((cam == 2).sum()), dtype=int), INTERIOR,
+                          system="omega-phi-kappa", start=turned[2], backend=backend)
+    assert allbad.status == ("behind the camera",) and not allbad.converged.any()
+    assert allbad.reasons[0] == msg
+    # bad input still raises for the whole batch
+    X_nan = X.copy()
+    X_nan[3, 1] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        resect_batch(xy, X_nan, cam, INTERIOR, backend=backend)

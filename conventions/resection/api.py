@@ -14,6 +14,8 @@ from . import compiled as _compiled
 from . import problem as _problem
 from . import reference as _reference
 from . import starts as _starts
+from . import results as _results
+from ..camera import BehindCameraError
 from .results import BatchResectionResult, ResectionError, ResectionResult
 
 __all__ = ["resect", "resect_batch", "dlt_start"]
@@ -130,13 +132,35 @@ def resect_batch(
         calling thread (for callers that already keep every core busy).
 
     Returns a :class:`BatchResectionResult`: arrays over the images (``positions``,
-    ``rotations``, ``covariance``, ``sigma0``, ``converged``...) and, on indexing or iteration, one
-    :class:`ResectionResult` per image in image order.
+    ``rotations``, ``covariance``, ``sigma0``, ``converged``, ``status``...) and, on indexing or
+    iteration, one :class:`ResectionResult` per image in image order. An image that fails (its
+    start, points behind the camera at the start, singular normal equations, self-calibrated f
+    <= 0) does not fail the batch: its ``status`` and ``reasons`` entry say why, its arrays are
+    NaN, and indexing it raises (``resect`` of that image alone raises the same error). Bad input
+    (shapes, NaN, duplicates, options) raises as before.
     """
     xy, X, cam_idx, C = _problem.check_batch_points(xy_photo, X_world, cam_idx)
     prob, solver = _build(backend, xy, X, cam_idx, C, interior, system=system, start=start, calibrate=calibrate,
                           sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm)
-    return _compiled.solve(prob, bool(parallel)) if solver is _compiled else solver.solve(prob)
+    keep = np.ones(C, dtype=bool)
+    failures: dict = {}
+    while keep.any():  # each round sets aside the images that failed at one stage, and solves the rest
+        sub = prob if keep.all() else _problem.subset(prob, keep)
+        try:
+            solved = _compiled.solve(sub, bool(parallel)) if solver is _compiled else solver.solve(sub)
+            break
+        except (ResectionError, BehindCameraError) as err:
+            if not getattr(err, "failures", None):
+                raise
+            ids = np.flatnonzero(keep)
+            for c, (status, message) in err.failures.items():
+                # the message named the image by its index in the subset: name it by the caller's
+                original = int(ids[c])
+                failures[original] = (status, f"camera {original}: " + message.split(": ", 1)[1])
+                keep[original] = False
+    else:
+        solved = None
+    return solved if not failures else _results.with_failures(prob, solved, keep, failures)
 
 
 def dlt_start(xy_photo, X_world, interior: Interior, *, system: str = "phi-omega-kappa") -> Exterior:

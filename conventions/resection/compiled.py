@@ -23,7 +23,8 @@ from ..kernels import resection as _kernel
 from ..kernels import rotations as _krot
 from . import starts as _starts
 from .results import BatchResectionResult, Reasons, ResectionError, ResectionResult, image_result, image_warnings
-from .results import DOUBT_NONE, doubt_one, doubt_text, doubts, reason_text
+from .results import (DOUBT_NONE, STATUS_BEHIND, STATUS_OK, STATUS_SINGULAR, STATUS_START_FAILED, doubt_one,
+                      doubt_text, doubts, failing, reason_text)
 
 __all__ = ["PARALLEL_MIN_OBSERVATIONS", "takes", "image_facts", "solve", "solve_one"]
 
@@ -157,18 +158,20 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
     behind the camera at the start, an exactly singular image, an output rotation that does not exist."""
     status = out.status
     failed = status == _kernel.STATUS_START_FAILED
-    failed = np.flatnonzero(failed if numpy_failed is None else failed | numpy_failed)
-    if failed.size:
-        c = int(failed[0])
-        raise _starts.start_failed(c, problem.methods[c])
-    behind = np.flatnonzero(status == _kernel.STATUS_BEHIND)
-    if behind.size:
-        c = int(behind[0])
-        raise _starts.behind_camera(c, int(out.behind[c]), int(problem.counts[c]), problem.methods[c])
-    singular = np.flatnonzero(status == _kernel.STATUS_SINGULAR)
-    if singular.size:
-        raise ResectionError(f"camera {int(singular[0])}: the normal equations are exactly singular: the control "
-                             "points do not determine the pose (backend='numpy' gives a least-norm solution)")
+    failed = np.flatnonzero(failed if numpy_failed is None else failed | numpy_failed).tolist()
+    if failed:
+        errs = {c: _starts.start_failed(c, problem.methods[c]) for c in failed}
+        raise failing(errs[failed[0]], {c: (STATUS_START_FAILED, str(e)) for c, e in errs.items()})
+    behind = np.flatnonzero(status == _kernel.STATUS_BEHIND).tolist()
+    if behind:
+        errs = {c: _starts.behind_camera(c, int(out.behind[c]), int(problem.counts[c]), problem.methods[c])
+                for c in behind}
+        raise failing(errs[behind[0]], {c: (STATUS_BEHIND, str(e)) for c, e in errs.items()})
+    singular = np.flatnonzero(status == _kernel.STATUS_SINGULAR).tolist()
+    if singular:
+        msgs = {c: (f"camera {c}: the normal equations are exactly singular: the control points do not determine "
+                    "the pose (backend='numpy' gives a least-norm solution)") for c in singular}
+        raise failing(ResectionError(msgs[singular[0]]), {c: (STATUS_SINGULAR, m) for c, m in msgs.items()})
     for c in np.flatnonzero(status == _kernel.STATUS_CONVERT):  # the registry raises its own error
         opts = problem.settings
         problem.settings.system.from_matrix(_rot.get(opts.lsq_system).matrix(out.params[c, 3:6]))
@@ -249,7 +252,7 @@ def solve(problem, parallel: bool = False) -> BatchResectionResult:
         system=opts.system.name, positions=out.params[:, :3] + problem.origin, rotations=out.rotations,
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, iterations=out.iterations,
         converged=out.converged & (doubt == DOUBT_NONE), reasons=reasons,
-        redundancy=red, residuals=residuals,
+        redundancy=red, residuals=residuals, status=(STATUS_OK,) * problem.n_images,
         parameter_names=("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=(), _params=out.params, _obs=(problem.order, problem.starts, problem.counts),
         _methods=methods, _warn=(out.cond, None),

@@ -14,6 +14,7 @@ flags an image, the NumPy check runs and words the error.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -26,7 +27,7 @@ from . import starts as _starts
 from .results import INTERIOR_NAMES
 
 __all__ = ["COPLANAR_RATIO", "COLLINEAR_RATIO", "FLAT_RATIO", "Settings", "Problem", "settings", "build",
-           "check_points", "check_interior", "check_batch_points", "check_distortion", "check_shape"]
+           "check_points", "check_interior", "check_batch_points", "check_distortion", "check_shape", "subset"]
 
 #: the coplanarity ratios of the start rule (defined with it, in ``starts``)
 COPLANAR_RATIO = _starts.COPLANAR_RATIO
@@ -302,3 +303,20 @@ def check_shape(X) -> float:
     cam, starts, counts = np.zeros(n, dtype=np.intp), np.array([0]), np.array([n])
     _check_duplicates(X, cam, None, 1)
     return float(_shape_ratios(X, cam, starts, counts)[1][0])
+
+
+def subset(problem: Problem, keep) -> Problem:
+    """The problem of the images ``keep`` (C,) bool of ``problem``, observations in its sorted order
+    (``order`` None: the residuals of the subset come back in that order)."""
+    idx = np.flatnonzero(keep)
+    rows = np.concatenate([np.arange(problem.starts[c], problem.starts[c] + problem.counts[c]) for c in idx])
+    counts = problem.counts[idx]
+    starts = np.zeros_like(counts)
+    np.cumsum(counts[:-1], out=starts[1:])
+    pick = lambda seq: tuple(seq[c] for c in idx)  # noqa: E731
+    return dataclasses.replace(
+        problem, xy=problem.xy[rows], X=problem.X[rows], X_local=problem.X_local[rows], w=problem.w[rows], order=None,
+        cam=np.repeat(np.arange(idx.size), counts), starts=starts, counts=counts, interiors=pick(problem.interiors),
+        f=problem.f[idx], x0=problem.x0[idx], y0=problem.y0[idx], methods=pick(problem.methods),
+        exteriors=None if problem.exteriors is None else pick(problem.exteriors), lin=problem.lin[idx],
+        plan=problem.plan[idx], alternates=problem.alternates[idx])

@@ -24,7 +24,8 @@ from .. import rotations as _rot
 from ..matrix_model import jacobians_batch, projection_matrix
 from . import starts as _starts
 from .results import (DOUBT_NONE, INTERIOR_NAMES, REASON_FLOOR, REASON_MAXIT, REASON_SMALL, REASON_STALLED,
-                      BatchResectionResult, Reasons, ResectionError, doubts)
+                      STATUS_BEHIND, STATUS_F, STATUS_OK, STATUS_START_FAILED, BatchResectionResult, Reasons,
+                      ResectionError, doubts, failing)
 
 __all__ = ["solve"]
 
@@ -100,10 +101,14 @@ def solve(problem) -> BatchResectionResult:
         methods = tuple("dlt" if w else m for w, m in zip(swap.tolist(), methods))
         second = valid_d & ~first_bad
         params_d[~second] = params0[~second]
-    for c in np.flatnonzero(~ok):
-        raise _starts.start_failed(int(c), methods[c])
-    for c in np.flatnonzero(behind > 0):
-        raise _starts.behind_camera(int(c), int(behind[c]), int(problem.counts[c]), methods[c])
+    bad = np.flatnonzero(~ok).tolist()
+    if bad:
+        errs = {c: _starts.start_failed(c, methods[c]) for c in bad}
+        raise failing(errs[bad[0]], {c: (STATUS_START_FAILED, str(e)) for c, e in errs.items()})
+    bad = np.flatnonzero(behind > 0).tolist()
+    if bad:
+        errs = {c: _starts.behind_camera(c, int(behind[c]), int(problem.counts[c]), methods[c]) for c in bad}
+        raise failing(errs[bad[0]], {c: (STATUS_BEHIND, str(e)) for c, e in errs.items()})
     sol = _iterate(problem, params0, model, obs)
     if second is not None and second.any():
         sol_d = _iterate(problem, params_d, model, obs)
@@ -333,8 +338,9 @@ def _results(problem, sol: _Solution, methods) -> BatchResectionResult:
     if 0 in calib_idx:
         fcol = sol.params[:, 6 + list(calib_idx).index(0)]
         if np.any(fcol <= 0):
-            bad = int(np.flatnonzero(fcol <= 0)[0])
-            raise ResectionError(f"camera {bad}: self-calibration drove f to {fcol[bad]!r} mm")
+            msgs = {c: f"camera {c}: self-calibration drove f to {fcol[c]!r} mm"
+                    for c in np.flatnonzero(fcol <= 0).tolist()}
+            raise failing(ResectionError(next(iter(msgs.values()))), {c: (STATUS_F, m) for c, m in msgs.items()})
     cond, s0, cov, std, corr = _covariance(sol.N, sol.cost, red)
     doubt = doubts(sol.converged, s0, red, cond, problem.a_priori)
     reasons = sol.reasons
@@ -350,6 +356,7 @@ def _results(problem, sol: _Solution, methods) -> BatchResectionResult:
         covariance_full=cov, std=std, iterations=sol.iterations, converged=sol.converged & (doubt == DOUBT_NONE),
         reasons=reasons,
         redundancy=red, residuals=residuals, parameter_names=names, covariance_system=opts.lsq_system,
+        status=(STATUS_OK,) * C,
         _interiors=problem.interiors, _calib=tuple(calib_idx), _params=sol.params,
         _obs=(problem.order, problem.starts, problem.counts), _methods=methods,
         _warn=(cond, corr if u > 6 else None),

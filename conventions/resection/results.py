@@ -11,6 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import rotations as _rot
 from ..camera import Exterior, Interior
 from ..interior import PINHOLE
 
@@ -39,8 +40,20 @@ VARIANCE_TEST_ALPHA = 1e-3
 DOUBT_NONE, DOUBT_SIGMA0, DOUBT_SINGULAR = 0, 1, 2
 
 
+#: the per-image outcome of ``resect_batch`` (``BatchResectionResult.status``): solved, or why not
+STATUS_OK, STATUS_START_FAILED, STATUS_BEHIND, STATUS_SINGULAR, STATUS_F = (
+    "ok", "start failed", "behind the camera", "singular", "f not positive")
+
+
 class ResectionError(ValueError):
     """Resection could not produce an answer (no valid start, no converged solution on request)."""
+
+
+def failing(err: Exception, failures: dict) -> Exception:
+    """``err`` (the error of the first failed image) with ``err.failures`` = {image: (status,
+    message)} of every image failed at that stage: ``resect_batch`` gives them their own status."""
+    err.failures = failures
+    return err
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,6 +267,9 @@ class BatchResectionResult:
     :class:`ResectionResult`: False where the result is rejected or degenerate); reasons : C
     strings; redundancy : ``(C,)``.
     residuals : ``(K, 2)`` observed minus computed, mm, in the caller's observation order.
+    status : C strings, ``"ok"`` or why the image has no solution (``"start failed"``, ``"behind
+    the camera"``, ``"singular"``, ``"f not positive"``; its reason words it): a failed image's
+    arrays are NaN (converged False, iterations 0) and indexing it raises :class:`ResectionError`.
     """
 
     system: str
@@ -269,6 +285,7 @@ class BatchResectionResult:
     residuals: np.ndarray
     parameter_names: tuple[str, ...]
     covariance_system: str
+    status: tuple[str, ...]
     _interiors: tuple = field(repr=False)
     _calib: tuple = field(repr=False)
     _params: np.ndarray = field(repr=False)
@@ -292,6 +309,8 @@ class BatchResectionResult:
         if not isinstance(c, (int, np.integer)) or not -C <= c < C:
             raise IndexError(f"image index {c!r} out of range for {C} images")
         c = int(c) % C
+        if self.status[c] != STATUS_OK:
+            raise ResectionError(f"image {c} has no solution ({self.status[c]}): {self.reasons[c]}")
         order, starts, counts = self._obs
         intr = self._interiors[c]
         if self._calib:
@@ -309,3 +328,70 @@ class BatchResectionResult:
             iterations=self.iterations[c], converged=self.converged[c], reason=self.reasons[c],
             redundancy=self.redundancy[c], start=self._methods[c], warnings=warn,
         )
+
+
+class _MergedReasons(Reasons):
+    """The reasons of a batch some of whose images failed: the solved images' from their
+    sub-batch (``index`` (C,): the image's row there, -1 where it failed), the failures' texts."""
+
+    def __init__(self, solved: Reasons, index, texts: dict):
+        self._solved, self._index, self._texts = solved, index, texts
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __getitem__(self, c):
+        if isinstance(c, slice):
+            return tuple(self[i] for i in range(*c.indices(len(self))))
+        c = range(len(self))[c]
+        return self._texts[c] if self._index[c] < 0 else self._solved[int(self._index[c])]
+
+
+def with_failures(problem, solved: "BatchResectionResult | None", keep, failures: dict) -> BatchResectionResult:
+    """The batch result of ``problem`` from the result ``solved`` of its images ``keep`` (C,) (None
+    when none is left) and ``failures`` = {image: (status, message)} of the others."""
+    C = problem.n_images
+    opts = problem.settings
+    names = (("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
+             + tuple(INTERIOR_NAMES[i] for i in opts.calib_idx))
+    u = len(names)
+    idx = np.flatnonzero(keep)
+    index = np.full(C, -1, dtype=np.int64)
+    index[idx] = np.arange(idx.size)
+
+    def spread(values, shape, fill=np.nan, dtype=float):
+        out = np.full((C,) + shape, fill, dtype=dtype)
+        if solved is not None:
+            out[idx] = values
+        return out
+
+    s = solved
+    K = problem.xy.shape[0]
+    sorted_v = np.full((K, 2), np.nan)
+    if s is not None:
+        rows = np.concatenate([np.arange(problem.starts[c], problem.starts[c] + problem.counts[c]) for c in idx])
+        sorted_v[rows] = s.residuals
+    residuals = sorted_v
+    if problem.order is not None:
+        residuals = np.empty_like(sorted_v)
+        residuals[problem.order] = sorted_v
+    methods = list(problem.methods)
+    for j, c in enumerate(idx.tolist()):
+        methods[c] = s._methods[j]
+    status = [STATUS_OK] * C
+    for c, (st, _) in failures.items():
+        status[c] = st
+    def of(name, shape, fill=np.nan, dtype=float):  # a solved array spread over all the images
+        return spread(None if s is None else getattr(s, name), shape, fill, dtype)
+
+    corr = None if s is None or s._warn[1] is None else spread(s._warn[1], (u, u))
+    return BatchResectionResult(
+        system=opts.system.name, positions=of("positions", (3,)), rotations=of("rotations", (opts.system.n_params,)),
+        sigma0=of("sigma0", ()), covariance_full=of("covariance_full", (u, u)), std=of("std", (u,)),
+        iterations=of("iterations", (), 0, np.int64), converged=of("converged", (), False, bool),
+        reasons=_MergedReasons(s.reasons if s is not None else (), index, {c: m for c, (_, m) in failures.items()}),
+        redundancy=2 * problem.counts - u, residuals=residuals, parameter_names=names,
+        covariance_system=opts.lsq_system, status=tuple(status), _interiors=problem.interiors,
+        _calib=tuple(opts.calib_idx), _params=of("_params", (u,)), _obs=(problem.order, problem.starts, problem.counts),
+        _methods=tuple(methods), _warn=(spread(None if s is None else s._warn[0], ()), corr),
+    )

@@ -38,8 +38,8 @@ from .. import rotations as _rot
 from ..camera import BehindCameraError, Exterior, image_space, normalised_rays
 from .results import ResectionError
 
-__all__ = ["COPLANAR_RATIO", "FLAT_RATIO", "START_NAMES", "alternates", "choose", "choose_one", "dlt", "make", "parameters", "p3p",
-           "project", "segment_sum", "start_failed", "behind_camera"]
+__all__ = ["COPLANAR_RATIO", "FLAT_RATIO", "START_NAMES", "alternates", "choose", "choose_one", "dlt", "make",
+           "parameters", "p3p", "project", "segment_sum", "start_failed", "behind_camera"]
 
 #: Smallest-to-largest singular value ratio of the centred control points below which they count
 #: as coplanar: the DLT refuses them and ``start="auto"`` uses the planar start.
