@@ -14,6 +14,8 @@ from . import compiled as _compiled
 from . import problem as _problem
 from . import reference as _reference
 from . import starts as _starts
+from . import results as _results
+from ..camera import BehindCameraError
 from .results import BatchResectionResult, ResectionError, ResectionResult
 
 __all__ = ["resect", "resect_batch", "dlt_start"]
@@ -55,14 +57,20 @@ def resect(
     interior : :class:`Interior` (f, x0, y0 in mm).
     system : rotation system of the result (default phi-omega-kappa).
     start : ``"auto"`` (DLT with >= 6 non-coplanar points, planar start for (nearly) coplanar
-        points, P3P for 4-5 points, near-vertical for 3), ``"dlt"`` (raises on coplanar points),
+        points, and for nearly flat ones with >= 6 points both, the lower cost kept:
+        ``conventions.resection.starts``; P3P for 4-5 points, near-vertical for 3),
+        ``"dlt"`` (raises on coplanar points),
         ``"planar"``, ``"vertical"``, ``"p3p"``, or an :class:`Exterior`.
     calibrate : None, True, or names among ``("f", "x0", "y0")`` to self-calibrate; check
         ``result.warnings`` / ``result.correlation``: flat terrain and near-nadir views do not
         separate f from Zs nor x0, y0 from the rotation.
     sigma_xy : a-priori standard deviation of the photo coordinates, mm (scalar, (N,) or (N, 2)).
+        Given, sigma0 is dimensionless and tested: a result whose sigma0 the chi-square test of
+        the variance factor rejects (alpha ``results.VARIANCE_TEST_ALPHA`` = 0.001) is not
+        reported as converged (its reason starts ``"rejected:"``).
     max_iterations, tol_mm : iteration limit; convergence when the Gauss-Newton step changes the
-        image coordinates by at most ``tol_mm`` (RMS).
+        image coordinates by at most ``tol_mm`` (RMS), the normal matrix is not nearly singular
+        (else ``converged=False``, reason ``"degenerate: ..."``) and sigma0 passes its test.
     require_convergence : raise :class:`ResectionError` instead of returning a non-converged result.
     backend : ``"numba"`` (default: the compiled solver, ``conventions.resection.compiled``;
         self-calibration and systems outside the kernel run on the reference solver) or
@@ -112,7 +120,8 @@ def resect_batch(
         (all images) or a sequence of C exteriors.
     calibrate : None, True (all of f, x0, y0) or names among ``("f", "x0", "y0")``: estimate them
         per image (self-calibration).
-    sigma_xy : a-priori standard deviation of the photo coordinates, mm: scalar, (K,) or (K, 2).
+    sigma_xy : a-priori standard deviation of the photo coordinates, mm: scalar, (K,) or (K, 2);
+        given, each image's sigma0 is tested as in :func:`resect`.
     max_iterations, tol_mm : iteration limit and the convergence threshold (RMS image-space effect
         of the Gauss-Newton step, mm).
     backend : ``"numba"`` (default; every image's iterations in one compiled call) or ``"numpy"``
@@ -123,13 +132,35 @@ def resect_batch(
         calling thread (for callers that already keep every core busy).
 
     Returns a :class:`BatchResectionResult`: arrays over the images (``positions``,
-    ``rotations``, ``covariance``, ``sigma0``, ``converged``...) and, on indexing or iteration, one
-    :class:`ResectionResult` per image in image order.
+    ``rotations``, ``covariance``, ``sigma0``, ``converged``, ``status``...) and, on indexing or
+    iteration, one :class:`ResectionResult` per image in image order. An image that fails (its
+    start, points behind the camera at the start, singular normal equations, self-calibrated f
+    <= 0) does not fail the batch: its ``status`` and ``reasons`` entry say why, its arrays are
+    NaN, and indexing it raises (``resect`` of that image alone raises the same error). Bad input
+    (shapes, NaN, duplicates, options) raises as before.
     """
     xy, X, cam_idx, C = _problem.check_batch_points(xy_photo, X_world, cam_idx)
     prob, solver = _build(backend, xy, X, cam_idx, C, interior, system=system, start=start, calibrate=calibrate,
                           sigma_xy=sigma_xy, max_iterations=max_iterations, tol_mm=tol_mm)
-    return _compiled.solve(prob, bool(parallel)) if solver is _compiled else solver.solve(prob)
+    keep = np.ones(C, dtype=bool)
+    failures: dict = {}
+    while keep.any():  # each round sets aside the images that failed at one stage, and solves the rest
+        sub = prob if keep.all() else _problem.subset(prob, keep)
+        try:
+            solved = _compiled.solve(sub, bool(parallel)) if solver is _compiled else solver.solve(sub)
+            break
+        except (ResectionError, BehindCameraError) as err:
+            if not getattr(err, "failures", None):
+                raise
+            ids = np.flatnonzero(keep)
+            for c, (status, message) in err.failures.items():
+                # the message named the image by its index in the subset: name it by the caller's
+                original = int(ids[c])
+                failures[original] = (status, f"camera {original}: " + message.split(": ", 1)[1])
+                keep[original] = False
+    else:
+        solved = None
+    return solved if not failures else _results.with_failures(prob, solved, keep, failures)
 
 
 def dlt_start(xy_photo, X_world, interior: Interior, *, system: str = "phi-omega-kappa") -> Exterior:

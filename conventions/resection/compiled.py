@@ -23,7 +23,8 @@ from ..kernels import resection as _kernel
 from ..kernels import rotations as _krot
 from . import starts as _starts
 from .results import BatchResectionResult, Reasons, ResectionError, ResectionResult, image_result, image_warnings
-from .results import reason_text
+from .results import (DOUBT_NONE, STATUS_BEHIND, STATUS_OK, STATUS_SINGULAR, STATUS_START_FAILED, doubt_one,
+                      doubt_text, doubts, failing, reason_text)
 
 __all__ = ["PARALLEL_MIN_OBSERVATIONS", "takes", "image_facts", "solve", "solve_one"]
 
@@ -157,18 +158,20 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
     behind the camera at the start, an exactly singular image, an output rotation that does not exist."""
     status = out.status
     failed = status == _kernel.STATUS_START_FAILED
-    failed = np.flatnonzero(failed if numpy_failed is None else failed | numpy_failed)
-    if failed.size:
-        c = int(failed[0])
-        raise _starts.start_failed(c, problem.methods[c])
-    behind = np.flatnonzero(status == _kernel.STATUS_BEHIND)
-    if behind.size:
-        c = int(behind[0])
-        raise _starts.behind_camera(c, int(out.behind[c]), int(problem.counts[c]), problem.methods[c])
-    singular = np.flatnonzero(status == _kernel.STATUS_SINGULAR)
-    if singular.size:
-        raise ResectionError(f"camera {int(singular[0])}: the normal equations are exactly singular: the control "
-                             "points do not determine the pose (backend='numpy' gives a least-norm solution)")
+    failed = np.flatnonzero(failed if numpy_failed is None else failed | numpy_failed).tolist()
+    if failed:
+        errs = {c: _starts.start_failed(c, problem.methods[c]) for c in failed}
+        raise failing(errs[failed[0]], {c: (STATUS_START_FAILED, str(e)) for c, e in errs.items()})
+    behind = np.flatnonzero(status == _kernel.STATUS_BEHIND).tolist()
+    if behind:
+        errs = {c: _starts.behind_camera(c, int(out.behind[c]), int(problem.counts[c]), problem.methods[c])
+                for c in behind}
+        raise failing(errs[behind[0]], {c: (STATUS_BEHIND, str(e)) for c, e in errs.items()})
+    singular = np.flatnonzero(status == _kernel.STATUS_SINGULAR).tolist()
+    if singular:
+        msgs = {c: (f"camera {c}: the normal equations are exactly singular: the control points do not determine "
+                    "the pose (backend='numpy' gives a least-norm solution)") for c in singular}
+        raise failing(ResectionError(msgs[singular[0]]), {c: (STATUS_SINGULAR, m) for c, m in msgs.items()})
     for c in np.flatnonzero(status == _kernel.STATUS_CONVERT):  # the registry raises its own error
         opts = problem.settings
         problem.settings.system.from_matrix(_rot.get(opts.lsq_system).matrix(out.params[c, 3:6]))
@@ -176,8 +179,8 @@ def _raise_failures(problem, out: _Output, numpy_failed) -> None:
 
 
 def _solve(problem, parallel: bool):
-    """Starts, kernel and the data's errors of every image: the kernel's (F, I, residuals (K, 2))
-    and the output system's parameter count."""
+    """Starts, kernel and the data's errors of every image: the kernel's (F, I, residuals (K, 2)),
+    the output system's parameter count and the start method of every image."""
     opts = problem.settings
     C = problem.n_images
     method = np.array([_KERNEL_STARTS.get(m, _kernel.METHOD_GIVEN) for m in problem.methods], dtype=np.int64)
@@ -192,44 +195,85 @@ def _solve(problem, parallel: bool):
         method[numpy_failed] = _kernel.METHOD_SKIP
     codes = _codes(opts)
     F, I, v, failed = _run_kernel(problem, codes, method, params0, parallel)
+    methods = problem.methods
+    if problem.alternates.any():
+        F, I, v, methods = _alternates(problem, codes, F, I, v, params0)
+        failed = int(np.count_nonzero(I[:, _kernel.I_STATUS] != _kernel.STATUS_OK))
     n_rot = 4 if codes[1] == _krot.OUT_QUATERNION else 3
     if failed or (numpy_failed is not None and numpy_failed.any()):
         _raise_failures(problem, _decode(F, I, n_rot), numpy_failed)
-    return F, I, v, n_rot
+    return F, I, v, n_rot, methods
+
+
+def _alternates(problem, codes, F, I, v, params0):
+    """The images of ``problem.alternates`` solved again from the DLT start (on the calling thread:
+    they are few); an image keeps the DLT solution where the planar one failed, or where the DLT's
+    cost is lower by more than ``starts.ALTERNATE_MARGIN``. (F, I, v, methods) merged."""
+    opts = problem.settings
+    k = _kernel
+    idx = np.flatnonzero(problem.alternates)
+    starts, counts = problem.starts[idx], problem.counts[idx]
+    F2, I2, v2, _ = k.solve_images(problem.xy, problem.X_local, problem.w, starts, counts, problem.f[idx],
+                                   problem.x0[idx], problem.y0[idx], codes[0], codes[1],
+                                   np.full(idx.size, k.METHOD_DLT, dtype=np.int64), params0[idx],
+                                   opts.max_iterations, opts.tol_mm)
+    ok1 = I[idx, k.I_STATUS] == k.STATUS_OK
+    ok2 = I2[:, k.I_STATUS] == k.STATUS_OK
+    take = ok2 & (~ok1 | (F2[:, k.F_COST] < F[idx, k.F_COST] * (1.0 - _starts.ALTERNATE_MARGIN)))
+    if not take.any():
+        return F, I, v, problem.methods
+    F, I = F.copy(), I.copy()
+    chosen = idx[take]
+    F[chosen], I[chosen] = F2[take], I2[take]
+    rows = np.concatenate([np.arange(problem.starts[c], problem.starts[c] + problem.counts[c]) for c in chosen])
+    v[rows] = v2[rows]
+    methods = list(problem.methods)
+    for c in chosen.tolist():
+        methods[c] = "dlt"
+    return F, I, v, tuple(methods)
 
 
 def solve(problem, parallel: bool = False) -> BatchResectionResult:
     """Every image of ``problem`` (``takes(problem.settings)``) on the kernel."""
     opts = problem.settings
-    F, I, v, n_rot = _solve(problem, parallel)
+    F, I, v, n_rot, methods = _solve(problem, parallel)
     out = _decode(F, I, n_rot)
     if problem.order is None:
         residuals = v
     else:
         residuals = np.empty_like(v)
         residuals[problem.order] = v
+    red = 2 * problem.counts - 6
+    doubt = doubts(out.converged, out.sigma0, red, out.cond, problem.a_priori)
+    reasons = Reasons(out.reason.copy(), out.info.copy(), opts.tol_mm, opts.max_iterations)
+    if doubt.any():
+        reasons = reasons.with_doubts(doubt, np.stack([out.sigma0, red, out.cond], axis=1))
     return BatchResectionResult(
         system=opts.system.name, positions=out.params[:, :3] + problem.origin, rotations=out.rotations,
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, iterations=out.iterations,
-        converged=out.converged, reasons=Reasons(out.reason.copy(), out.info.copy(), opts.tol_mm, opts.max_iterations),
-        redundancy=2 * problem.counts - 6, residuals=residuals,
+        converged=out.converged & (doubt == DOUBT_NONE), reasons=reasons,
+        redundancy=red, residuals=residuals, status=(STATUS_OK,) * problem.n_images,
         parameter_names=("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params, covariance_system=opts.lsq_system,
         _interiors=problem.interiors, _calib=(), _params=out.params, _obs=(problem.order, problem.starts, problem.counts),
-        _methods=problem.methods, _warn=(out.cond, None),
+        _methods=methods, _warn=(out.cond, None),
     )
 
 
 def solve_one(problem) -> ResectionResult:
     """The one image of ``problem`` on the kernel, its result built directly (no batch result)."""
     opts = problem.settings
-    F, I, v, n_rot = _solve(problem, False)
+    F, I, v, n_rot, methods = _solve(problem, False)
     out = _decode(F[0], I[0], n_rot)
     names = ("Xs", "Ys", "Zs") + _rot.get(opts.lsq_system).params
     red = 2 * int(problem.counts[0]) - 6
+    reason = reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations)
+    doubt = doubt_one(bool(out.converged), float(out.sigma0), red, float(out.cond), problem.a_priori)
+    if doubt != DOUBT_NONE:
+        reason = doubt_text(doubt, (float(out.sigma0), red, float(out.cond)), reason)
     return image_result(
         Exterior(out.params[:3] + problem.origin, out.rotations, opts.system.name), problem.interiors[0],
         sigma0=out.sigma0, covariance_full=out.covariance, std=out.std, names=names,
-        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations, converged=out.converged,
-        reason=reason_text(int(out.reason), out.info.tolist(), opts.tol_mm, opts.max_iterations),
-        redundancy=red, start=problem.methods[0], warnings=image_warnings(red, out.cond, names, None),
+        covariance_system=opts.lsq_system, residuals=v, iterations=out.iterations,
+        converged=bool(out.converged) and doubt == DOUBT_NONE, reason=reason,
+        redundancy=red, start=methods[0], warnings=image_warnings(red, out.cond, names, None),
     )
