@@ -305,3 +305,23 @@ def test_images_behind_their_start_and_an_all_failed_batch(backend):
     X_nan[3, 1] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         resect_batch(xy, X_nan, cam, INTERIOR, backend=backend)
+
+
+def test_plane_normals_kernel_is_the_numpy_definition_and_near_normal_views_skip_the_second_solve():
+    """The compiled plane normals equal the NumPy definition (up to sign); a near-nadir view of
+    nearly flat ground keeps its planar solution without the DLT's second solve, an oblique one
+    gets the second solve."""
+    from conventions.kernels import resection as KR
+    from conventions.resection import starts as ST
+
+    rng = np.random.default_rng(91)
+    X = rng.normal(size=(60, 3)) * [100.0, 80.0, 2.0]
+    starts, counts = np.array([0, 20, 40]), np.array([20, 20, 20])
+    which = np.array([True, False, True])
+    ours = KR.plane_normals(X, starts, counts, which)
+    ref = ST.plane_normals(X, starts, counts, which)
+    assert np.allclose(np.abs(np.einsum("ki,ki->k", ours, ref)), [1.0, 0.0, 1.0], atol=1e-12)
+    nadir = np.array([[0.0, 0.0, 0.0, 0.01, -0.02, 0.3]] * 3)
+    tilted = np.array([[0.0, 0.0, 0.0, 0.6, 0.1, 0.3]] * 3)  # phi 34 deg off the normal
+    assert not ST.oblique_views("phi-omega-kappa", nadir, ref, which).any()
+    np.testing.assert_array_equal(ST.oblique_views("phi-omega-kappa", tilted, ref, which), which)

@@ -23,7 +23,7 @@ from .linalg import condition, inverse, jacobi_eig, solve_inplace
 from .rotations import from_matrix, rotation
 from .starts import dlt_start, planar_start
 
-__all__ = ["prepare", "shift_origin", "image_facts", "solve_images", "evaluate", "check_image"]
+__all__ = ["prepare", "shift_origin", "image_facts", "solve_images", "evaluate", "check_image", "plane_normals"]
 
 _njit = numba.njit(cache=True, nogil=True, boundscheck=False)
 _njit_inline = numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -83,6 +83,44 @@ def image_facts(X, starts, counts, collinear_ratio):
         dup, lin[c], plan[c] = check_image(X, starts[c], counts[c])
         flagged = flagged or dup or not (lin[c] >= collinear_ratio)
     return flagged, lin, plan
+
+
+@_njit
+def plane_normals(X, starts, counts, which):
+    """``(C, 3)``: the unit normal of the best plane through each image ``which``'s centred points
+    (the eigenvector of their scatter matrix with the least eigenvalue; zeros elsewhere). The
+    compiled twin of ``conventions.resection.starts.plane_normals``."""
+    C = starts.shape[0]
+    out = np.zeros((C, 3))
+    G = np.empty((3, 3))
+    ev = np.empty(3)
+    V = np.empty((3, 3))
+    for c in range(C):
+        if not which[c]:
+            continue
+        s, n = starts[c], counts[c]
+        c0 = c1 = c2 = 0.0
+        for k in range(s, s + n):
+            c0 += X[k, 0]
+            c1 += X[k, 1]
+            c2 += X[k, 2]
+        c0, c1, c2 = c0 / n, c1 / n, c2 / n
+        for i in range(3):
+            for j in range(3):
+                G[i, j] = 0.0
+        for k in range(s, s + n):
+            d0, d1, d2 = X[k, 0] - c0, X[k, 1] - c1, X[k, 2] - c2
+            G[0, 0] += d0 * d0
+            G[0, 1] += d0 * d1
+            G[0, 2] += d0 * d2
+            G[1, 1] += d1 * d1
+            G[1, 2] += d1 * d2
+            G[2, 2] += d2 * d2
+        G[1, 0], G[2, 0], G[2, 1] = G[0, 1], G[0, 2], G[1, 2]
+        if jacobi_eig(G, ev, V):
+            for i in range(3):
+                out[c, i] = V[i, 0]
+    return out
 
 
 @_njit

@@ -206,12 +206,19 @@ def _solve(problem, parallel: bool):
 
 
 def _alternates(problem, codes, F, I, v, params0):
-    """The images of ``problem.alternates`` solved again from the DLT start (on the calling thread:
-    they are few); an image keeps the DLT solution where the planar one failed, or where the DLT's
-    cost is lower by more than ``starts.ALTERNATE_MARGIN``. (F, I, v, methods) merged."""
+    """The images of ``problem.alternates`` whose planar start failed or converged to an oblique view
+    (``starts.oblique_views``) solved again from the DLT start (on the calling thread: they are
+    few); an image keeps the DLT solution where the planar one failed, or where the DLT's cost is
+    lower by more than ``starts.ALTERNATE_MARGIN``. (F, I, v, methods) merged."""
     opts = problem.settings
     k = _kernel
-    idx = np.flatnonzero(problem.alternates)
+    planar_ok = I[:, k.I_STATUS] == k.STATUS_OK
+    check = problem.alternates & planar_ok
+    normals = k.plane_normals(problem.X_local, problem.starts, problem.counts, check)
+    oblique = _starts.oblique_views(opts.lsq_system, F[:, k.F_PARAMS:k.F_PARAMS + 6], normals, check)
+    idx = np.flatnonzero(problem.alternates & (oblique | ~planar_ok))
+    if idx.size == 0:
+        return F, I, v, problem.methods
     starts, counts = problem.starts[idx], problem.counts[idx]
     F2, I2, v2, _ = k.solve_images(problem.xy, problem.X_local, problem.w, starts, counts, problem.f[idx],
                                    problem.x0[idx], problem.y0[idx], codes[0], codes[1],

@@ -111,6 +111,9 @@ def solve(problem) -> BatchResectionResult:
         raise failing(errs[bad[0]], {c: (STATUS_BEHIND, str(e)) for c, e in errs.items()})
     sol = _iterate(problem, params0, model, obs)
     if second is not None and second.any():
+        normals = _starts.plane_normals(problem.X_local, problem.starts, problem.counts, second)
+        second = second & _starts.oblique_views(problem.settings.lsq_system, sol.params, normals, second)
+    if second is not None and second.any():
         sol_d = _iterate(problem, params_d, model, obs)
         take = second & (sol_d.cost < sol.cost * (1.0 - _starts.ALTERNATE_MARGIN))
         if take.any():

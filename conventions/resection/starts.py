@@ -75,6 +75,40 @@ def alternates(start, counts, plan) -> np.ndarray:
     return (counts >= 6) & (plan >= COPLANAR_RATIO) & (plan < FLAT_RATIO)
 
 
+#: angle (rad) between the optical axis of a converged planar-start pose and the normal of its
+#: nearly flat control above which the DLT start is tried too: the planar start's wrong minima
+#: are oblique views of the plane; a near-normal view (an aerial photograph of flat ground)
+#: keeps its planar solution without a second solve
+OBLIQUE_VIEW = np.radians(20.0)
+
+
+def plane_normals(X_local, starts, counts, which) -> np.ndarray:
+    """``(C, 3)``: the unit normal of the best plane through each image ``which``'s centred control
+    points, the eigenvector of their scatter matrix with the least eigenvalue (zeros elsewhere)."""
+    out = np.zeros((starts.shape[0], 3))
+    idx = np.flatnonzero(which)
+    if idx.size:
+        scatter = np.empty((idx.size, 3, 3))
+        for k, c in enumerate(idx.tolist()):
+            d = X_local[starts[c]:starts[c] + counts[c]]
+            d = d - np.add.reduce(d, axis=0) / d.shape[0]
+            scatter[k] = d.T @ d
+        out[idx] = np.linalg.eigh(scatter)[1][:, :, 0]  # ascending eigenvalues: the normal first
+    return out
+
+
+def oblique_views(lsq_system: str, params, normals, which) -> np.ndarray:
+    """``(C,)`` bool: the images ``which`` whose pose ``params`` (C, 6: Xs, rotation of
+    ``lsq_system``) looks at the plane of its control points (unit ``normals`` (C, 3), see
+    :func:`plane_normals`) more than :data:`OBLIQUE_VIEW` off its normal."""
+    out = np.zeros(which.shape[0], dtype=bool)
+    idx = np.flatnonzero(which)
+    if idx.size:
+        axis = _rot.get(lsq_system).matrix(params[idx, 3:6])[:, :, 2]  # the optical axis, up to sign
+        out[idx] = np.abs(np.einsum("ki,ki->k", axis, normals[idx])) < np.cos(OBLIQUE_VIEW)
+    return out
+
+
 def require_dlt(n: int, plan: float) -> None:
     if n < 6:
         raise ValueError(f"the DLT start needs at least 6 control points, got {n}")
