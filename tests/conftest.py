@@ -15,3 +15,16 @@ def camera_cases():
         for system in rotations.names()
         for case, cam in conversions.default_cameras(system)
     ]
+
+
+# Hypothesis profiles of the property suites (tests/test_properties_*.py): "ci" by default,
+# "deep" (>= 10,000 examples per property) with CONVENTIONS_HYPOTHESIS=deep. Tests that pass
+# their own max_examples keep it.
+from hypothesis import HealthCheck as _HealthCheck  # noqa: E402
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_SLOW_OK = [_HealthCheck.too_slow]
+
+_hypothesis_settings.register_profile("ci", max_examples=120, deadline=None, suppress_health_check=_SLOW_OK)
+_hypothesis_settings.register_profile("deep", max_examples=10_000, deadline=None, suppress_health_check=_SLOW_OK)
+_hypothesis_settings.load_profile(__import__("os").environ.get("CONVENTIONS_HYPOTHESIS", "ci"))
