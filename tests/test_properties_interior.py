@@ -92,10 +92,21 @@ def test_project_unproject_round_trip_inside_the_image(name, data):
     assert np.abs(back - n).max() * inter.f / inter.pixel_size <= ROUND_TRIP_PX, (p.tolist(), n.tolist())
 
 
-def _step_for(column: np.ndarray) -> float:
-    """A step that moves the image by ~1e-5 mm: rounding (~eps |xy| / 1e-5 mm) and truncation
-    (~step^2 curvature) both stay far below the 1e-6 relative checked."""
-    return 1e-5 / max(np.abs(column).max(), 1e-300)
+def _r_max(inter: Interior) -> float:
+    """The image corner's distance from the axis, in focal lengths (as :func:`interiors` draws it)."""
+    w, h = inter.width * inter.pixel_size / 2, inter.height * inter.pixel_size / 2
+    return float(np.hypot(w + abs(inter.x0), h + abs(inter.y0)) / inter.f)
+
+
+def _step_for(column: np.ndarray, pname: str, inter: Interior) -> float:
+    """A step that moves the image by ~1e-5 mm, so that rounding (~eps |xy| / step, part of the
+    tolerance) and truncation (~step^2 curvature) stay small; capped at a thousandth of the
+    parameter's natural size (1e-6 f for f, x0, y0; a thousandth of the strength of
+    :func:`_coefficient`), so that a parameter whose column is tiny at these points (K4 near the
+    axis) is not moved until the model folds over."""
+    natural = abs(_coefficient(pname, 1.0, inter.f, _r_max(inter))) * 1e-3 if pname not in ("f", "x0", "y0") else 1e-6 * inter.f
+    step = 1e-5 / max(np.abs(column).max(), 1e-300)
+    return min(step, natural) if natural > 0 else step
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -113,12 +124,13 @@ def test_jacobians_against_central_differences(name, data):
         fd = (model.project(n + e, p) - model.project(n - e, p)) / (2 * h)
         assert np.abs(fd - dxy_dn[..., j]).max() / inter.f < 1e-7, (p.tolist(), n.tolist(), j)
     for j, pname in enumerate(model.params):
-        step = _step_for(dxy_dp[..., j])
+        step = _step_for(dxy_dp[..., j], pname, inter)
         e = np.zeros_like(p)
         e[j] = step
         fd = (model.project(n, p + e) - model.project(n, p - e)) / (2 * step)
-        scale = max(np.abs(dxy_dp[..., j]).max(), 1e-30)
-        assert np.abs(fd - dxy_dp[..., j]).max() / scale < 1e-6, (p.tolist(), n.tolist(), pname)
+        rounding = 20 * np.finfo(np.float64).eps * (np.abs(xy).max() + inter.f) / step
+        tol = 1e-6 * np.abs(dxy_dp[..., j]).max() + rounding
+        assert np.abs(fd - dxy_dp[..., j]).max() <= tol, (p.tolist(), n.tolist(), pname)
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -170,9 +170,12 @@ def _length_scale(D: np.ndarray, p: np.ndarray) -> float:
     """The parameters' length scale: |p| where R is homogeneous of degree 0 in p (quaternion:
     sum_i p_i dR/dp_i = 0, and dR/dp shrinks as 1/|p|), else max(|p|, 1) (angles, Cayley)."""
     big = np.abs(p).max()
-    norm = float(big * np.linalg.norm(p / big)) if big > 0 else 0.0  # no overflow at |p| ~ 1e200
-    euler = np.abs(np.tensordot(p / max(big, 1e-300), D, axes=1)).max() * big
-    if norm > 0 and euler <= 1e-9 * norm * np.abs(D).max():
+    if big == 0:
+        return 1.0
+    direction = p / big  # norms and products without overflow at |p| ~ 1e200 or underflow at 1e-300
+    norm = float(big * np.linalg.norm(direction))
+    euler = np.abs(np.tensordot(direction / np.linalg.norm(direction), D, axes=1)).max()
+    if euler <= 1e-9 * np.abs(D).max():
         return norm
     return max(norm, 1.0)
 
