@@ -25,6 +25,8 @@ from hypothesis import settings as _hypothesis_settings  # noqa: E402
 
 _SLOW_OK = [_HealthCheck.too_slow]
 
-_hypothesis_settings.register_profile("ci", max_examples=120, deadline=None, suppress_health_check=_SLOW_OK)
+# ci is derandomized: the same examples every run, so a CI failure reproduces (deep explores)
+_hypothesis_settings.register_profile("ci", max_examples=120, deadline=None, suppress_health_check=_SLOW_OK,
+                                      derandomize=True)
 _hypothesis_settings.register_profile("deep", max_examples=10_000, deadline=None, suppress_health_check=_SLOW_OK)
 _hypothesis_settings.load_profile(__import__("os").environ.get("CONVENTIONS_HYPOTHESIS", "ci"))

@@ -111,6 +111,19 @@ def _back(library: str, camera: Camera, origin) -> Camera:
                       system=system, origin=origin)
 
 
+def _near_singularity(system: str, R: np.ndarray) -> bool:
+    """Whether R is within 1e3 x a refusal's tolerance of its system's singularity: the cosine of an
+    Euler system's middle angle below 1e3 * GIMBAL_LOCK_TOL, or Cayley's qw below 1e-9 (it refuses
+    below 1e-12)."""
+    if system == "phi-omega-kappa":
+        return bool(np.hypot(R[0, 2], R[2, 2]) < 1e3 * rotations.GIMBAL_LOCK_TOL)
+    if system == "omega-phi-kappa":
+        return bool(np.hypot(R[1, 2], R[2, 2]) < 1e3 * rotations.GIMBAL_LOCK_TOL)
+    if system == "cayley":
+        return bool(rotations.from_matrix("quaternion", R)[0] < 1e-9)
+    return False
+
+
 def _parameter_tolerance(system: str, p: np.ndarray, dR: float) -> float:
     """1e-12, plus what an error dR in R moves the parameters by: ||pinv(dR/dp)|| dR (large near
     a gimbal lock, where the angles move as 1 / cos of the middle angle)."""
@@ -133,7 +146,14 @@ def test_from_of_to_gives_the_same_camera(library, system, data):
         with pytest.raises(rotations.GimbalLockError):
             _back(library, camera, origin)
         return
-    back = _back(library, camera, origin)
+    try:
+        back = _back(library, camera, origin)
+    except ValueError as exc:  # GimbalLockError, or Cayley's 180-degree refusal
+        # within rounding of a singularity's tolerance the library's round trip of R may land on
+        # either side of it; only there is the documented refusal acceptable
+        assert _near_singularity(system, camera.R), (exc, camera.exterior, origin)
+        assert isinstance(exc, rotations.GimbalLockError) or "180-degree rotation" in str(exc), exc
+        return
     a, b = camera.interior, back.interior
     assert back.exterior.system == camera.exterior.system
     assert (b.pixel_size, b.width, b.height) == (a.pixel_size, a.width, a.height)
