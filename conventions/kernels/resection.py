@@ -85,6 +85,32 @@ def image_facts(X, starts, counts, collinear_ratio):
     return flagged, lin, plan
 
 
+@_njit_inline
+def centred_scatter(X, s, n, G):
+    """``G`` (3, 3) = the scatter matrix ``sum d d^T`` of rows ``s .. s + n`` of X about their
+    centroid (the sums kept in registers, not in G: no store-load chains)."""
+    cX = np.zeros(3)
+    for k in range(s, s + n):
+        for i in range(3):
+            cX[i] += X[k, i]
+    for i in range(3):
+        cX[i] /= n
+    c0, c1, c2 = cX[0], cX[1], cX[2]
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
+    for k in range(s, s + n):
+        d0, d1, d2 = X[k, 0] - c0, X[k, 1] - c1, X[k, 2] - c2
+        g00 += d0 * d0
+        g01 += d0 * d1
+        g02 += d0 * d2
+        g11 += d1 * d1
+        g12 += d1 * d2
+        g22 += d2 * d2
+    G[0, 0], G[1, 1], G[2, 2] = g00, g11, g22
+    G[0, 1] = G[1, 0] = g01
+    G[0, 2] = G[2, 0] = g02
+    G[1, 2] = G[2, 1] = g12
+
+
 @_njit
 def plane_normals(X, starts, counts, which):
     """``(C, 3)``: the unit normal of the best plane through each image ``which``'s centred points
@@ -98,25 +124,7 @@ def plane_normals(X, starts, counts, which):
     for c in range(C):
         if not which[c]:
             continue
-        s, n = starts[c], counts[c]
-        c0 = c1 = c2 = 0.0
-        for k in range(s, s + n):
-            c0 += X[k, 0]
-            c1 += X[k, 1]
-            c2 += X[k, 2]
-        c0, c1, c2 = c0 / n, c1 / n, c2 / n
-        for i in range(3):
-            for j in range(3):
-                G[i, j] = 0.0
-        for k in range(s, s + n):
-            d0, d1, d2 = X[k, 0] - c0, X[k, 1] - c1, X[k, 2] - c2
-            G[0, 0] += d0 * d0
-            G[0, 1] += d0 * d1
-            G[0, 2] += d0 * d2
-            G[1, 1] += d1 * d1
-            G[1, 2] += d1 * d2
-            G[2, 2] += d2 * d2
-        G[1, 0], G[2, 0], G[2, 1] = G[0, 1], G[0, 2], G[1, 2]
+        centred_scatter(X, starts[c], counts[c], G)
         if jacobi_eig(G, ev, V):
             for i in range(3):
                 out[c, i] = V[i, 0]
@@ -127,27 +135,8 @@ def plane_normals(X, starts, counts, which):
 def check_image(X, s, n):
     """One image's rows ``s .. s + n``: (a duplicated control point?, s2/s1, s3/s1 of the centred
     points), the facts ``conventions.resection.problem`` checks (and words the errors of)."""
-    cX = np.zeros(3)
-    for k in range(s, s + n):
-        for i in range(3):
-            cX[i] += X[k, i]
-    for i in range(3):
-        cX[i] /= n
-    c0, c1, c2 = cX[0], cX[1], cX[2]
-    g00 = g01 = g02 = g11 = g12 = g22 = 0.0  # in registers, not in G: no store-load chains
-    for k in range(s, s + n):
-        d0, d1, d2 = X[k, 0] - c0, X[k, 1] - c1, X[k, 2] - c2
-        g00 += d0 * d0
-        g01 += d0 * d1
-        g02 += d0 * d2
-        g11 += d1 * d1
-        g12 += d1 * d2
-        g22 += d2 * d2
     G = np.empty((3, 3))
-    G[0, 0], G[1, 1], G[2, 2] = g00, g11, g22
-    G[0, 1] = G[1, 0] = g01
-    G[0, 2] = G[2, 0] = g02
-    G[1, 2] = G[2, 1] = g12
+    centred_scatter(X, s, n, G)
     ev = np.empty(3)
     if not jacobi_eig(G, ev, np.empty((3, 3))):
         return False, np.nan, np.nan  # (not reached for finite points; the NumPy check decides)
